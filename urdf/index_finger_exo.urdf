@@ -80,14 +80,14 @@
     <visual><origin xyz="0.014 0 0" rpy="0 1.5707963 0"/><geometry><cylinder radius="0.002" length="0.028"/></geometry><material name="nylon"><color rgba="0.25 0.35 0.55 1"/></material></visual>
   </link>
   <link name="exo_kl">
-    <inertial><origin xyz="0.006 0 0"/><mass value="0.002"/>
-      <inertia ixx="1e-9" iyy="3e-8" izz="3e-8" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0.006 0 0" rpy="0 1.5707963 0"/><geometry><cylinder radius="0.0015" length="0.012"/></geometry><material name="nylon"><color rgba="0.25 0.35 0.55 1"/></material></visual>
+    <inertial><origin xyz="0.009 0 0"/><mass value="0.002"/>
+      <inertia ixx="1e-9" iyy="6e-8" izz="6e-8" ixy="0" ixz="0" iyz="0"/></inertial>
+    <visual><origin xyz="0.009 0 0" rpy="0 1.5707963 0"/><geometry><cylinder radius="0.0015" length="0.018"/></geometry><material name="nylon"><color rgba="0.25 0.35 0.55 1"/></material></visual>
   </link>
   <link name="dip_block">
-    <inertial><origin xyz="0 0.005 0"/><mass value="0.002"/>
+    <inertial><origin xyz="0 0.004 0"/><mass value="0.002"/>
       <inertia ixx="2e-8" iyy="1e-9" izz="2e-8" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0.005 0" rpy="1.5707963 0 0"/><geometry><cylinder radius="0.0015" length="0.010"/></geometry><material name="nylon"><color rgba="0.25 0.35 0.55 1"/></material></visual>
+    <visual><origin xyz="0 0.004 0" rpy="1.5707963 0 0"/><geometry><cylinder radius="0.0015" length="0.008"/></geometry><material name="nylon"><color rgba="0.25 0.35 0.55 1"/></material></visual>
   </link>
 
   <!-- ============================ finger ============================ -->
@@ -161,24 +161,26 @@
   </loop_joint>
 
   <!-- ========================= DIP chain ========================= -->
-  <!-- sensed passive joint K on the middle phalanx rest, 0.010 m distal of F (plausible);
-       link KL 0.012 m; zero at the straight finger (KL at -0.7297 rad). Axis -z: positive with
-       DIP flexion. -->
+  <!-- sensed passive joint K on the middle phalanx rest, 6 mm distal of and 2 mm below F,
+       i.e. 4 mm proximal of the DIP joint and 16 mm above it (plausible: an inverted slider-crank
+       shaped like the MCP chain, reaching about 65 deg of DIP flexion, Agarwal Table 3 with the
+       device: 64 deg); link KL 0.018 m; zero at the straight finger (KL at -0.4604 rad).
+       Axis -z: positive with DIP flexion. -->
   <joint name="exo_dip" type="revolute">
     <parent link="middle"/><child link="exo_kl"/>
-    <origin xyz="0.025 0.018 0" rpy="0 0 -0.7297"/><axis xyz="0 0 -1"/>
+    <origin xyz="0.021 0.016 0" rpy="0 0 -0.4604"/><axis xyz="0 0 -1"/>
     <limit lower="-1.0" upper="1.6" effort="0.5" velocity="10"/>
   </joint>
-  <!-- slider on the distal phalanx: s = distance from DIP (0.0089 m straight); travel plausible -->
+  <!-- slider on the distal phalanx: s = distance from DIP (0.0121 m straight); travel plausible -->
   <joint name="dip_slider" type="prismatic">
     <parent link="distal"/><child link="dip_block"/>
     <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="0.0" upper="0.018" effort="20" velocity="1"/>
+    <limit lower="0.001" upper="0.016" effort="20" velocity="1"/>
   </joint>
-  <!-- closure at L: block height 0.010 m above the distal phalanx (plausible) -->
+  <!-- closure at L: block height 0.008 m above the distal phalanx (plausible) -->
   <loop_joint name="dip_loop" type="revolute">
-    <link1 link="exo_kl" xyz="0.012 0 0" rpy="0 0 0"/>
-    <link2 link="dip_block" xyz="0 0.010 0" rpy="0 0 0"/>
+    <link1 link="exo_kl" xyz="0.018 0 0" rpy="0 0 0"/>
+    <link2 link="dip_block" xyz="0 0.008 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
   </loop_joint>
 
@@ -191,7 +193,7 @@
     <independent joints="exo_mcp exo_pip exo_dip"/>
     <limb joints="mcp pip dip"/>
     <configuration name="nominal"
-       values="mcp:0 pip:0 dip:0 exo_mcp:0 exo_pip:0 exo_pip_base:0 exo_dip:0 mcp_slider:0.03873 dip_slider:0.008944"/>
+       values="mcp:0 pip:0 dip:0 exo_mcp:0 exo_pip:0 exo_pip_base:0 exo_dip:0 mcp_slider:0.03873 dip_slider:0.01212"/>
 
     <!-- Agarwal Table 4: P0 nominal, LB/UB bounds. std: Yun sec. V draws initial guesses with
          5-10 mm noise "depending on the difficulty of measurement": the MCP location is the
