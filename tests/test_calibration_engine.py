@@ -144,3 +144,41 @@ def test_compiled_callbacks_give_the_expanded_solution(rng):
     assert a.compiled and not b.compiled
     assert np.max(np.abs(sa.theta - sb.theta)) < 1e-10 and sa.cost == pytest.approx(sb.cost, rel=1e-12)
     assert abs(sa.iterations - sb.iterations) <= 2  # rounding differs in the last digits
+
+
+def test_variable_projection_eliminates_the_offset_and_keeps_the_minimizer(rng):
+    """c enters y = a sin(b u) + c affinely with a constant coefficient: it is eliminated, and
+    the reduced IPOPT problem reaches the full problem's optimum."""
+    from exo_opt.calibration import SolverSettings
+
+    rec = sine_data(0.02, rng)
+    a = CalibrationProblem(sine_model(), blocks(), [Channel("y", sigma=0.02)], rec)
+    b = CalibrationProblem(sine_model(), blocks(), [Channel("y", sigma=0.02)], rec,
+                           settings=SolverSettings(separable=False))
+    sa, sb = a.solve(), b.solve()
+    assert a.eliminated == ["c"] and sa.eliminated == ["c"] and sb.eliminated == []
+    assert sa.success and np.max(np.abs(sa.theta - sb.theta)) < 1e-9
+    assert sa.cost == pytest.approx(sb.cost, rel=1e-12)
+    # identifiability is computed on the full parameter vector either way
+    assert sa.identifiability.rank == sb.identifiability.rank == 3
+    assert sa.identifiability.intervals["c"] == pytest.approx(sb.identifiability.intervals["c"], rel=1e-6)
+
+
+def test_variable_projection_falls_back_when_the_eliminated_parameter_hits_its_bound(rng):
+    """Truth c = 0.2 but c <= 0.1: the projected optimum leaves the box, so the full problem is
+    solved (warm-started) and c ends on its bound."""
+    rec = sine_data(0.0, rng)
+    pb = CalibrationProblem(sine_model(), [ParameterBlock("a"), ParameterBlock("b"),
+                                           ParameterBlock("c", lower=-1.0, upper=0.1)],
+                            [Channel("y", sigma=0.01)], rec)
+    sol = pb.solve()
+    assert pb.eliminated == ["c"] and sol.eliminated == []
+    assert sol.success and sol.theta[2] == pytest.approx(0.1, abs=1e-7)
+
+
+def test_variable_projection_finds_no_affine_parameter_where_coefficients_depend_on_others():
+    from exo_opt.calibration import compiled_nlp
+
+    m = sine_model()
+    # a multiplies sin(b u) (depends on b), b is inside the sine: only c qualifies
+    assert compiled_nlp.affine_parameters(m, lambda x: x, 3, [0]) == [2]

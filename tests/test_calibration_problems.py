@@ -155,3 +155,21 @@ def test_cable_arm_bench_recording_gets_near_the_noise_floor():
     est = sol.theta[pb.params.free]
     ok = [i for i, n in enumerate(pb.params.free_names) if n not in ("P_E.y", "P_F.y")]
     assert np.max(np.abs(est - t)[ok]) < 4e-3
+
+
+def test_cable_arm_variable_projection_eliminates_l0_and_matches_the_full_solve(cable_arm):
+    """The six l0 enter θ = (l − l0)/r affinely: they are eliminated, and the reduced solve
+    reaches the full problem's optimum in fewer IPOPT iterations (the s² valley is straight
+    once l0 follows the geometry)."""
+    from exo_opt.calibration import SolverSettings
+
+    a = cable_problem(cable_arm, 0.0087)
+    b = cable_problem(cable_arm, 0.0087)
+    b.settings = SolverSettings(separable=False)
+    rows = a.fit_rows(np.random.default_rng(3))
+    sa, sb = a.solve(None, rows), b.solve(None, rows)
+    assert sa.eliminated == [f"l0.cable{k}" for k in range(1, 7)] and sb.eliminated == []
+    assert sa.success and sb.success
+    assert np.max(np.abs(sa.theta - sb.theta)) < 1e-8
+    assert sa.cost == pytest.approx(sb.cost, rel=1e-10)
+    assert sa.iterations < sb.iterations

@@ -7,8 +7,8 @@
   ratio ≥ 10.
   Info also reports one solve of the rootfinder formulation (closure inside the cost).
 * ``calibration_cable_arm_18p_300s`` — problems/cable_arm_calibration.toml on the bench
-  recording (18 unknowns, 300 samples) against the same SciPy baseline. Target ≤ 50 ms,
-  ratio ≥ 10.
+  recording (18 unknowns, 300 samples) against the same SciPy baseline (all 18 unknowns;
+  exo_opt eliminates the six affine l0 by variable projection). Target ≤ 50 ms, ratio ≥ 10.
 * ``calibration_cable_arm_seed_pinv`` — the same problem against the seed's linearized pinv
   iteration (eq. 9-13); info reports both validation errors.
 The solver is set up once (as in a Monte Carlo study); each timed call is a full solve.
@@ -51,7 +51,8 @@ def _vs_scipy(name: str, data: Path | None = None):
         info = {"iterations": sol.iterations, "status": sol.status,
                 "max |θ_exo - θ_scipy|": f"{np.max(np.abs(sol.theta - base['theta'])):.2e}",
                 "cost exo / scipy": f"{sol.cost:.6g} / {base['cost']:.6g}",
-                "scipy function evaluations": base["iterations"]}
+                "scipy function evaluations": base["iterations"],
+                "eliminated by variable projection": ", ".join(sol.eliminated) or "none"}
         if getattr(pb.model, "formulation", None) == "simultaneous":
             info["same solve, rootfinder formulation"] = _rootfinder_time(name, data, rows)
         return (lambda: pb.solve(None, rows, identifiability=False)), (lambda: scipy_least_squares(pb, rows)), info

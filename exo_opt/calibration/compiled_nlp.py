@@ -56,59 +56,139 @@ def _library(functions: list[ca.Function], tag: str) -> Path:
         return lib
 
 
-def build(model, theta_of_x, n_free: int, rows: list[int], N: int, prior_weight: np.ndarray,
-          opts: dict, name: str):
-    """IPOPT solver over x with parameters [vec U, vec A, vec Y, vec W, mu] (same layout as the
-    expanded formulation). Raises CompilationError if the C compiler fails."""
+def affine_parameters(model, theta_of_x, n_free: int, rows: list[int]) -> list[int]:
+    """Free parameters the weighted residual is affine in, with coefficients that depend on no
+    parameter: r_k(x) = r0_k(x_p) + J_l,k x_l with J_l,k a function of the sample's data only
+    (offsets, initial cable lengths, sensor biases). Decided symbolically on one sample."""
+    x = ca.SX.sym("x", n_free)
+    u = ca.SX.sym("u", len(model.inputs))
+    a = ca.SX.sym("a", model.n_aux)
+    Yh, _ = model.symbolic(theta_of_x(x), u, a, ca.SX.zeros(0, 1))
+    J = ca.jacobian(Yh[rows, :], x)
+    return [i for i in range(n_free) if J[:, i].nnz() and not ca.depends_on(J[:, i], x)]
+
+
+def _sample_functions(model, theta_of_x, n_free: int, rows: list[int], N: int, name: str,
+                      linear: list[int]):
+    """Compiled, sample-mapped and summed ½‖w⊙(ŷ−y)‖²: value, (value, gradient), Hessian, and,
+    for ``linear`` parameters l, the l-part of the gradient and the constant block H_ll."""
     nu, na, ny = len(model.inputs), model.n_aux, len(rows)
     x = ca.SX.sym("x", n_free)
-    u = ca.SX.sym("u", nu)
-    a = ca.SX.sym("a", na)
-    y = ca.SX.sym("y", ny)
-    w = ca.SX.sym("w", ny)
+    u, a = ca.SX.sym("u", nu), ca.SX.sym("a", na)
+    y, w = ca.SX.sym("y", ny), ca.SX.sym("w", ny)
     Yh, _ = model.symbolic(theta_of_x(x), u, a, ca.SX.zeros(0, 1))
     c = 0.5 * ca.sumsqr(w * (Yh[rows, :] - y))
     g = ca.gradient(c, x)
     H = ca.densify(ca.hessian(c, x)[0])
     ins = [x, u, a, y, w]
-    keep = [False] * 5
-    sample_c = ca.Function("ls_c1", ins, [c])
-    sample_g = ca.Function("ls_g1", ins, [c, g])
-    sample_h = ca.Function("ls_h1", ins, [H])
+    per_sample = {"c": [c], "g": [c, g], "h": [H]}
+    if linear:  # the blocks variable projection needs (see build)
+        nonlin = [i for i in range(n_free) if i not in set(linear)]
+        per_sample = {"c": [c], "g": [c, g[nonlin]], "h": [H[nonlin, :]],
+                      "gl": [g[linear]], "m": [H[linear, linear]]}
     tag = f"ls_{name}"[:40]
-    fc = sample_c.map(N, keep, [True])
-    fg = sample_g.map(N, keep, [True, True])
-    fh = sample_h.map(N, keep, [True])
-    fcs = ca.Function(f"{tag}_c", fc.mx_in(), fc.call(fc.mx_in()))
-    fgs = ca.Function(f"{tag}_g", fg.mx_in(), fg.call(fg.mx_in()))
-    fhs = ca.Function(f"{tag}_h", fh.mx_in(), fh.call(fh.mx_in()))
-    try:
-        lib = _library([fcs, fcs.jacobian(), fgs, fhs], tag)
-    except CompilationError:
-        raise
-    ext_c = ca.external(f"{tag}_c", str(lib))
-    ext_g = ca.external(f"{tag}_g", str(lib))
-    ext_h = ca.external(f"{tag}_h", str(lib))
-    X = ca.MX.sym("x", n_free)
+    mapped = {}
+    for key, outs in per_sample.items():
+        fm = ca.Function(f"ls_{key}1", ins, outs).map(N, [False] * 5, [True] * len(outs))
+        mapped[key] = ca.Function(f"{tag}_{key}", fm.mx_in(), fm.call(fm.mx_in()))
+    # Jacobians of what enters f: CasADi differentiates the NLP's f once at set-up
+    lib = _library(list(mapped.values()) + [mapped[k].jacobian() for k in ("c", "gl", "m") if k in mapped], tag)
+    return {key: ca.external(f"{tag}_{key}", str(lib)) for key in mapped}
+
+
+def _unpack(P: ca.MX, nu: int, na: int, ny: int, N: int):
+    """Split the NLP parameter vector [vec U, vec A, vec Y, vec W, mu]."""
+    o, parts = 0, []
+    for n in (nu, na, ny, ny):
+        parts.append(ca.reshape(P[o:o + n * N], n, N))
+        o += n * N
+    return parts, P[o:]
+
+
+def build(model, theta_of_x, n_free: int, rows: list[int], N: int, prior_weight: np.ndarray,
+          opts: dict, name: str, linear: list[int] | None = None):
+    """IPOPT solver with parameters [vec U, vec A, vec Y, vec W, mu] (same layout as the
+    expanded formulation). Raises CompilationError if the C compiler fails.
+
+    Without ``linear``: the solver is over all free x. With ``linear`` (indices l from
+    :func:`affine_parameters`; the others p): **variable projection**. The cost is exactly
+    quadratic in x_l with the constant Hessian H_ll = M + diag(w_l²) (M = Σ_k J_l,kᵀ J_l,k), so
+    for every x_p the best x_l is one Newton step from any point (here x_l = 0):
+
+        x_l*(x_p) = −(M + diag w_l²)⁻¹ ∇_l f(x_p, 0),
+
+    and IPOPT solves the reduced problem in x_p alone with f_red(x_p) = f(x_p, x_l*),
+    ∇f_red = ∇_p f(x_p, x_l*) (envelope theorem) and the exact reduced Hessian, the Schur
+    complement H_pp − H_pl H_ll⁻¹ H_lp at (x_p, x_l*). Same minimizer as the full problem when
+    the bounds on x_l are inactive; fewer iterations when x_l couples into a curved valley.
+    Returns ``(solver, complete, full_gradient)``: ``complete(x_p, p) -> x`` rebuilds the full
+    vector; the projected solver takes ``[p, s]`` with s the objective scale (use IPOPT's
+    gradient-based rule on ``full_gradient(x0, p)``: the reduced problem's own start gradient
+    is far smaller, and its tolerance would otherwise sit at the rounding floor)."""
+    nu, na, ny = len(model.inputs), model.n_aux, len(rows)
+    ext = _sample_functions(model, theta_of_x, n_free, rows, N, name, linear or [])
     n_par = (nu + na + 2 * ny) * N + n_free
     P = ca.MX.sym("p", n_par)
-    o = 0
-    parts = []
-    for rws in (nu, na, ny, ny):
-        parts.append(ca.reshape(P[o:o + rws * N], rws, N))
-        o += rws * N
-    Um, Am, Ym, Wm = parts
-    mu = P[o:]
+    data, mu = _unpack(P, nu, na, ny, N)
     pw2 = ca.DM(prior_weight ** 2)
-    f = ext_c(X, Um, Am, Ym, Wm) + 0.5 * ca.sumsqr(ca.DM(prior_weight) * (X - mu))
-    fv, gv = ext_g(X, Um, Am, Ym, Wm)
-    fv = fv + 0.5 * ca.sumsqr(ca.DM(prior_weight) * (X - mu))
-    gv = gv + pw2 * (X - mu)
-    Hv = ext_h(X, Um, Am, Ym, Wm) + ca.diag(pw2)
-    lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", 0)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", 0)
     opts = dict(opts)
-    opts["grad_f"] = ca.Function("nlp_grad_f", [X, P], [fv, gv], ["x", "p"], ["f", "grad"])
-    opts["hess_lag"] = ca.Function("nlp_hess_l", [X, P, lam_f, lam_g], [ca.triu(lam_f * Hv)],
+
+    def full_xf(X):
+        return ext["c"](X, *data) + 0.5 * ca.sumsqr(ca.DM(prior_weight) * (X - mu))
+
+    def full_xg(X):
+        fv, gv = ext["g"](X, *data)
+        return fv + 0.5 * ca.sumsqr(ca.DM(prior_weight) * (X - mu)), gv + pw2 * (X - mu)
+
+    def full_xh(X):
+        return ext["h"](X, *data) + ca.diag(pw2)
+
+    if not linear:
+        X = ca.MX.sym("x", n_free)
+        fv, gv = full_xg(X)
+        opts["grad_f"] = ca.Function("nlp_grad_f", [X, P], [fv, gv], ["x", "p"], ["f", "grad"])
+        opts["hess_lag"] = ca.Function("nlp_hess_l", [X, P, lam_f, lam_g], [ca.triu(lam_f * full_xh(X))],
+                                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        return ca.nlpsol(name, "ipopt", {"x": X, "p": P, "f": full_xf(X)}, opts), None, None
+
+    lin = list(linear)
+    nonlin = [i for i in range(n_free) if i not in set(lin)]
+    Xp = ca.MX.sym("x", len(nonlin))
+    Hll = ext["m"](ca.DM.zeros(n_free), *data) + ca.diag(pw2[lin])
+
+    def complete(Xp):
+        X0 = _scatter(Xp, ca.MX.zeros(len(lin)), nonlin, lin, n_free)
+        grad_l = ext["gl"](X0, *data) + pw2[lin] * (X0[lin] - mu[lin])
+        return _scatter(Xp, -ca.solve(Hll, grad_l), nonlin, lin, n_free)
+
+    X = complete(Xp)
+    Xf = ca.MX.sym("x_full", n_free)
+    grad_full = _scatter(ext["g"](Xf, *data)[1], ext["gl"](Xf, *data), nonlin, lin, n_free) + pw2 * (Xf - mu)
+    full_gradient = ca.Function(f"{name}_full_grad", [Xf, P], [grad_full], ["x", "p"], ["grad"])
+    # the objective scale as a parameter: the full problem's gradient-based scale at the start
+    # (IPOPT's rule, min(1, 100/‖∇f(x0)‖∞)), so the tolerance means what it means there
+    scale = ca.MX.sym("obj_scale")
+    P = ca.vertcat(P, scale)
+    fv, gv = ext["g"](X, *data)
+    fv = fv + 0.5 * ca.sumsqr(ca.DM(prior_weight) * (X - mu))
+    gv = gv + pw2[nonlin] * (X[nonlin] - mu[nonlin])
+    Hp = ext["h"](X, *data)  # rows p of the data Hessian at (x_p, x_l*)
+    Hpp = Hp[:, nonlin] + ca.diag(pw2[nonlin])
+    Hred = Hpp - Hp[:, lin] @ ca.solve(Hll, Hp[:, lin].T)
+    opts["grad_f"] = ca.Function("nlp_grad_f", [Xp, P], [scale * fv, scale * gv], ["x", "p"], ["f", "grad"])
+    opts["hess_lag"] = ca.Function("nlp_hess_l", [Xp, P, lam_f, lam_g], [ca.triu((scale * lam_f) * Hred)],
                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    return ca.nlpsol(name, "ipopt", {"x": X, "p": P, "f": f}, opts)
+    opts.setdefault("ipopt.nlp_scaling_method", "none")
+    solver = ca.nlpsol(name, "ipopt", {"x": Xp, "p": P, "f": scale * full_xf(X)}, opts)
+    return solver, ca.Function(f"{name}_complete", [Xp, P[:-1]], [X], ["x", "p"], ["x_full"]), full_gradient
+
+
+def _scatter(xp, xl, nonlin: list[int], lin: list[int], n: int):
+    """Full vector from its parts at the given index sets."""
+    parts = [None] * n
+    for k, i in enumerate(nonlin):
+        parts[i] = xp[k]
+    for k, i in enumerate(lin):
+        parts[i] = xl[k]
+    return ca.vertcat(*parts)

@@ -82,7 +82,10 @@ class SolverSettings:
     when the model allows; hessian: "exact" (CasADi second derivatives) or "gauss-newton"
     (JᵀJ, only without latent constraints); print_level: IPOPT verbosity (0 silent);
     compile: for pointwise models without latent variables, evaluate the cost, gradient and
-    exact Hessian through compiled per-sample C (:mod:`.compiled_nlp`; same numbers, faster).
+    exact Hessian through compiled per-sample C (:mod:`.compiled_nlp`; same numbers, faster);
+    separable: with ``compile``, eliminate the parameters the residual is affine in (offsets,
+    initial cable lengths) by variable projection, solving IPOPT over the others only (same
+    minimizer; see :func:`.compiled_nlp.build`).
     """
 
     tol: float = 1e-10
@@ -92,6 +95,7 @@ class SolverSettings:
     print_level: int = 0
     extra: dict = field(default_factory=dict)
     compile: bool = True
+    separable: bool = True
 
     def __post_init__(self):
         if self.hessian not in ("exact", "gauss-newton"):
@@ -120,6 +124,7 @@ class Solution:
     Z: np.ndarray | None = None
     A: np.ndarray | None = None
     identifiability: Identifiability | None = None
+    eliminated: list[str] = field(default_factory=list)
 
 
 class CalibrationProblem:
@@ -284,13 +289,21 @@ class CalibrationProblem:
                                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         opts.update(self.settings.extra)
         solver_name = f"calib_{self.name}".replace(" ", "_").replace("-", "_")
-        solver = None
+        solver = projected = None
         self.compiled = False
+        self.eliminated: list[str] = []
         if (self.settings.compile and self.settings.hessian == "exact" and g.numel() == 0
                 and m.pointwise and compiled_nlp.eligible(m)):
+            theta_of = lambda xs: base + ca.DM(sel) @ (ca.DM(p.scale) * xs)  # noqa: E731
+            lin = compiled_nlp.affine_parameters(m, theta_of, p.n_free, rows) if self.settings.separable else []
+            lin = lin if 0 < len(lin) < p.n_free else []
             try:
-                solver = compiled_nlp.build(m, lambda xs: base + ca.DM(sel) @ (ca.DM(p.scale) * xs), p.n_free,
-                                            rows, N, pw, opts, solver_name)
+                solver, _, _ = compiled_nlp.build(m, theta_of, p.n_free, rows, N, pw, opts, solver_name)
+                if lin:
+                    projected = compiled_nlp.build(m, theta_of, p.n_free, rows, N, pw,
+                                                   {"calc_lam_p": False, **opts}, solver_name + "_vp", lin)
+                    projected = (*projected, np.setdiff1d(np.arange(p.n_free), lin), np.array(lin))
+                    self.eliminated = [p.free_names[i] for i in lin]
                 self.compiled = True
             except CompilationError as exc:
                 warnings.warn(f"{exc}; evaluating the calibration NLP with the CasADi virtual machine",
@@ -307,7 +320,7 @@ class CalibrationProblem:
                                 ca.jacobian(g, ca.vec(Z)) if (g.numel() and Z.numel()) else S.zeros(g.numel(), Z.numel()),
                                 r_data])
         self._nlp = {"solver": solver, "lbx": lbx, "ubx": ubx, "ng": g.numel(), "N": N, "jac_builder": jac,
-                     "rows": rows, "nz": Z.numel()}
+                     "rows": rows, "nz": Z.numel(), "projected": projected}
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -379,18 +392,37 @@ class CalibrationProblem:
                               W.ravel(order="F"), mu])
         x0 = np.concatenate([(th0 - p.nominal[p.free]) / p.scale, Z0.ravel(order="F")])
         t0 = time.perf_counter()
-        sol = nlp["solver"](x0=x0, p=par, lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=0, ubg=0)
+        sol, st, xs, projected = self._ipopt(x0, par)
         elapsed = time.perf_counter() - t0
-        st = nlp["solver"].stats()
-        xs = np.array(sol["x"]).ravel()
         theta = p.full(p.nominal[p.free] + p.scale * xs[: p.n_free])
         Z = xs[p.n_free:].reshape((m.n_latent, -1), order="F") if nlp["nz"] else None
         success = bool(st.get("success", False)) and np.all(np.isfinite(xs))
         out = Solution(theta, success, str(st.get("return_status", "unknown")), int(st.get("iter_count", -1)),
-                       elapsed, float(sol["f"]), rows, th0, Z, A)
+                       elapsed, float(sol["f"]), rows, th0, Z, A,
+                       eliminated=list(self.eliminated) if projected else [])
         if identifiability:
             out.identifiability = self.identifiability(xs, par, theta)
         return out
+
+    def _ipopt(self, x0: np.ndarray, par: np.ndarray):
+        """Run IPOPT: the variable-projection solver when the model has parameters it can
+        eliminate (see :func:`.compiled_nlp.build`), unless their optimum leaves their bounds,
+        in which case the full problem is solved, warm-started from the projected solution."""
+        nlp = self._nlp
+        if nlp["projected"] is not None:
+            solver, complete, full_gradient, keep, lin = nlp["projected"]
+            g0 = np.max(np.abs(np.array(full_gradient(x0, par))))
+            scale = min(1.0, 100.0 / g0) if np.isfinite(g0) and g0 > 0 else 1.0
+            sol = solver(x0=x0[keep], p=np.append(par, scale), lbx=nlp["lbx"][keep], ubx=nlp["ubx"][keep])
+            sol = {**sol, "f": sol["f"] / scale}
+            st = solver.stats()
+            xs = np.array(complete(sol["x"], par)).ravel()
+            inside = np.all((xs[lin] >= nlp["lbx"][lin]) & (xs[lin] <= nlp["ubx"][lin]))
+            if inside and st.get("success", False) and np.all(np.isfinite(xs)):
+                return sol, st, xs, True
+            x0 = np.clip(np.where(np.isfinite(xs), xs, x0), nlp["lbx"], nlp["ubx"])
+        sol = nlp["solver"](x0=x0, p=par, lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=0, ubg=0)
+        return sol, nlp["solver"].stats(), np.array(sol["x"]).ravel(), False
 
     def identifiability(self, xs: np.ndarray, par: np.ndarray, theta: np.ndarray) -> Identifiability:
         """Report from the reduced weighted Jacobian at the solution (see :mod:`.identifiability`)."""

@@ -14,7 +14,7 @@ Layout (every table documented in docs/calibration.md; unknown keys are errors):
     [data.synthetic]  truth, duration, rate, noise, [[data.synthetic.sweep]]
     [validation]   csv | synthetic = {duration, phase_shift, seed_offset}
     [monte_carlo]  runs, spread, center, resample, prior_mean, tolerance, validate
-    [solver]       tol, max_iter, hessian, print_level, starts
+    [solver]       tol, max_iter, hessian, print_level, starts, expand, separable, ipopt
     [baseline]     method = "pinv_iteration" | "scipy_least_squares", ...
 
 Paths are relative to the problem file; ``--data CSV`` replaces ``[data]``'s recording.
@@ -150,7 +150,7 @@ class CalibrationTask:
         from ..calibration import SolverSettings
 
         s = dict(_table(self.table, "solver", str(self.path)))
-        check_keys(s, {"tol", "max_iter", "hessian", "print_level", "starts", "expand", "ipopt"}, f"{self.path}: [solver]")
+        check_keys(s, {"tol", "max_iter", "hessian", "print_level", "starts", "expand", "separable", "ipopt"}, f"{self.path}: [solver]")
         starts = int(s.pop("starts", 1))
         extra = {f"ipopt.{k}": v for k, v in s.pop("ipopt", {}).items()}
         return SolverSettings(**s, extra=extra), starts
