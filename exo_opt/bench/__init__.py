@@ -16,6 +16,11 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 
+#: run-wide options set by ``exo-opt bench`` (``progress``: cases that show their own
+#: progress, e.g. the 20 k-sample diagnosis, do so only when this is true)
+OPTIONS = {"progress": True}
+
+
 @dataclass
 class BenchCase:
     """One benchmark case.

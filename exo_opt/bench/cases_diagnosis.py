@@ -87,7 +87,9 @@ def _case_20k():
     info = {"samples": len(case.recording), "hidden": sorted(case.truth)}
 
     def run_exo():
-        d = diagnose(plant, case.recording, settings=DiagnosisSettings(), progress=True)
+        from . import OPTIONS
+
+        d = diagnose(plant, case.recording, settings=DiagnosisSettings(), progress=OPTIONS["progress"])
         info["named"] = d.effect_names
         info["per_stage_s"] = {k: round(v, 3) for k, v in d.timings.items()}
         info["rms_after_over_noise"] = {c: d.final.rms()[c] / d.sigma[c] for c in d.sigma}

@@ -297,13 +297,18 @@ class CalibrationProblem:
             theta_of = lambda xs: base + ca.DM(sel) @ (ca.DM(p.scale) * xs)  # noqa: E731
             lin = compiled_nlp.affine_parameters(m, theta_of, p.n_free, rows) if self.settings.separable else []
             lin = lin if 0 < len(lin) < p.n_free else []
+            def full():
+                return compiled_nlp.build(m, theta_of, p.n_free, rows, N, pw, opts, solver_name)[0]
+
             try:
-                solver, _, _ = compiled_nlp.build(m, theta_of, p.n_free, rows, N, pw, opts, solver_name)
-                if lin:
+                if lin:  # the full solver is only needed as a fallback: built on first use
                     projected = compiled_nlp.build(m, theta_of, p.n_free, rows, N, pw,
                                                    {"calc_lam_p": False, **opts}, solver_name + "_vp", lin)
                     projected = (*projected, np.setdiff1d(np.arange(p.n_free), lin), np.array(lin))
                     self.eliminated = [p.free_names[i] for i in lin]
+                    solver = full
+                else:
+                    solver = full()
                 self.compiled = True
             except CompilationError as exc:
                 warnings.warn(f"{exc}; evaluating the calibration NLP with the CasADi virtual machine",
@@ -421,6 +426,8 @@ class CalibrationProblem:
             if inside and st.get("success", False) and np.all(np.isfinite(xs)):
                 return sol, st, xs, True
             x0 = np.clip(np.where(np.isfinite(xs), xs, x0), nlp["lbx"], nlp["ubx"])
+        if not isinstance(nlp["solver"], ca.Function):
+            nlp["solver"] = nlp["solver"]()
         sol = nlp["solver"](x0=x0, p=par, lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=0, ubg=0)
         return sol, nlp["solver"].stats(), np.array(sol["x"]).ravel(), False
 

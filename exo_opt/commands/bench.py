@@ -20,8 +20,10 @@ def _fmt(t):
 def run(args) -> int:
     from tqdm import tqdm
 
-    from ..bench import discover, run_case
+    from ..bench import OPTIONS, discover, run_case
     from ..io import write_json
+
+    OPTIONS["progress"] = not args.no_progress
 
     cases = discover(quick=args.quick)
     if args.only:
