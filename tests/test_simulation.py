@@ -180,3 +180,21 @@ def test_effects_of_other_stages_are_rejected(model):
 
     with pytest.raises(ModelError, match="no 'kinematics' stage for effect 'joint_center_drift'"):
         Simulator(model).simulate(EXC, 1.0, effects=[effects.create("joint_center_drift", d_x=0.01)])
+
+
+def test_sea_testbed_problem_run_reproduces_the_nominal_relations():
+    """The bench's nominal recording: q = g φ and τ = k_t q up to the sensor noise
+    (σ_q = 0.05°, σ_τ = 1 mN·m: the load cell measures the true torque, so τ carries only σ_τ)."""
+    from pathlib import Path
+
+    from exo_opt.kinds import load_problem
+    from exo_opt.run import RunOptions
+
+    tb = load_problem(Path(__file__).resolve().parents[1] / "problems" / "sea_testbed.toml")
+    out = tb.run(RunOptions(seed=3)).to_json()
+    rel = out["relations"]
+    assert out["samples"] == 20000
+    assert rel["gain_q_over_phi"] == pytest.approx(rel["gain_nominal"], rel=1e-3)
+    assert rel["load_stiffness_fit"] == pytest.approx(0.40, rel=1e-3)
+    assert rel["rms_q_minus_nominal"] == pytest.approx(8.7266e-4, rel=0.05)
+    assert rel["rms_tau_minus_nominal"] == pytest.approx(1e-3, rel=0.05)

@@ -65,12 +65,49 @@ class SEATestbed:
             exc = self.excitation(excitation)
         return sim.simulate(exc, duration, effects, seed)
 
+    def run(self, options) -> "NominalCheck":
+        """The nominal recording of the default excitation (seed ``options.seed``) checked
+        against the spec's nominal relations: q = g φ with g = α k_s/(k_s + k_t) and τ = k_t q
+        (slopes fitted by least squares through the origin; residual RMS against the model's
+        nominal map, which is the sensor noise). Makes the bench regressible."""
+        import numpy as np
+
+        rec = self.simulate(seed=int(options.seed))
+        phi, q, tau = (np.asarray(rec.columns[c]) for c in ("phi", "q", "tau"))
+        q_nom, tau_nom = self.model.nominal(phi)
+        gain = float(phi @ q / (phi @ phi))
+        kt = float(q @ tau / (q @ q))
+        chans = {c: {"rms": float(np.sqrt(np.mean(np.asarray(rec.columns[c]) ** 2))),
+                     "min": float(np.min(rec.columns[c])), "max": float(np.max(rec.columns[c]))}
+                 for c in ("phi", "q", "tau")}
+        rel = {"gain_q_over_phi": gain, "gain_nominal": float(self.model.gain),
+               "load_stiffness_fit": kt, "load_stiffness_nominal": float(self.model.load_stiffness),
+               "rms_q_minus_nominal": float(np.sqrt(np.mean((q - q_nom) ** 2))),
+               "rms_tau_minus_nominal": float(np.sqrt(np.mean((tau - tau_nom) ** 2)))}
+        return NominalCheck(self.default_excitation, int(q.size), float(rec.columns["t"][-1]), chans, rel)
+
     def __str__(self) -> str:
         m = self.model
         ex = ", ".join(f"{k} ({v.duration:g} s)" for k, v in self.excitations.items())
         return (f"SEA testbed {self.system.name} ({self.path}): actuator α = {m.actuator.alpha:g}, "
                 f"k_s = {m.actuator.rotational_stiffness:g} N m/rad, load k_t = {m.load_stiffness:g} N m/rad, "
                 f"q/φ = {m.gain:.4f}; {self.simulator.sample_rate:g} Hz; excitations: {ex}")
+
+
+@dataclass
+class NominalCheck:
+    """The nominal bench recording summarized: channel statistics [rad, N m] and the fitted
+    nominal relations next to the model's values."""
+
+    excitation: str
+    samples: int
+    duration: float
+    channels: dict
+    relations: dict
+
+    def to_json(self) -> dict:
+        return {"status": "simulated", "excitation": self.excitation, "samples": self.samples,
+                "duration_s": self.duration, "recording": self.channels, "relations": self.relations}
 
 
 def load(path: Path, table: dict) -> SEATestbed:
