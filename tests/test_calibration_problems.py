@@ -173,3 +173,29 @@ def test_cable_arm_variable_projection_eliminates_l0_and_matches_the_full_solve(
     assert np.max(np.abs(sa.theta - sb.theta)) < 1e-8
     assert sa.cost == pytest.approx(sb.cost, rel=1e-10)
     assert sa.iterations < sb.iterations
+
+
+def test_loops_no_fit_output_depends_on_are_left_out_of_the_nlp(finger, monkeypatch):
+    """Fitting z (PIP-chain sensor) needs the MCP and PIP loops only: the DIP loop's two
+    coordinates and equations leave the NLP, and the optimum is the one with them in."""
+    names = ["x_A", "y_A", "l_CD", "l_AH", "l_FG"]
+    fixed = {"l_GH": FINGER_TRUTH["l_GH"]}
+    a = finger_problem(finger, 0.003, names, fixed=fixed)
+    dep = [finger.coordinate_names[i] for i in a.model.sym.i_dep]
+    assert a.model.n_latent == 4 and [dep[c] for c in a.model._keep[0]] == ["mcp", "mcp_slider", "exo_pip_base", "pip"]
+    monkeypatch.setattr(ClosedChainModel, "focus", lambda self, outputs: self)
+    b = finger_problem(finger, 0.003, names, fixed=fixed)
+    assert b.model.n_latent == 6
+    rows = a.fit_rows()
+    sa, sb = a.solve(None, rows), b.solve(None, rows)
+    assert sa.success and sb.success
+    assert np.max(np.abs(sa.theta - sb.theta)) < 1e-9 and sa.cost == pytest.approx(sb.cost, rel=1e-10)
+    assert sa.identifiability.rank == sb.identifiability.rank
+    np.testing.assert_allclose(sa.identifiability.singular_values, sb.identifiability.singular_values, rtol=1e-6)
+
+
+def test_focus_keeps_every_loop_an_output_depends_on(finger):
+    """A fit output downstream of the DIP loop (the DIP joint) keeps all six coordinates."""
+    model = ClosedChainModel(finger, ["exo_mcp", "exo_pip", "exo_dip"], ["exo_pip_base", "mcp", "pip", "dip"])
+    assert model.focus(["dip"]).n_latent == 6
+    assert model.focus(["mcp"]).n_latent == 2  # the MCP slider-crank alone

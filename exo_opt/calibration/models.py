@@ -63,6 +63,11 @@ class MeasurementModel:
     def latent_guess(self, theta: np.ndarray, U: np.ndarray) -> np.ndarray:
         return np.zeros((self.n_latent, U.shape[1]))
 
+    def focus(self, fit_outputs: list[str]) -> "MeasurementModel":
+        """The model an NLP fitting only ``fit_outputs`` needs (default: this one). Models with
+        latent variables may drop those, and their constraints, that no fit output depends on."""
+        return self
+
     def predict(self, theta: np.ndarray, U: np.ndarray) -> np.ndarray:
         """Numeric predictions (n_y × N); NaN columns where the model cannot be evaluated."""
         if self.n_latent:
@@ -211,6 +216,7 @@ class ClosedChainModel(MeasurementModel):
         self.angle_inputs = [n for n in self.inputs if n in rev]
         self.angle_outputs = [n for n in self.outputs if n in rev]
         self._out_rows = system.indices(self.outputs).tolist()
+        self._keep = None  # (latent indices, constraint rows) after focus()
         self._chain = None
         self._functions = {}
 
@@ -227,8 +233,16 @@ class ClosedChainModel(MeasurementModel):
             th = ca.SX.sym("theta", n_p)
             u = ca.SX.sym("u", len(self.inputs))
             z = ca.SX.sym("z", self.n_latent)
-            q = sym._assemble(u, z)
-            f = ca.Function("chain_sample", [th, u, z], [q[self._out_rows], sym.residual_expr(q, th)])
+            if self._keep is None:
+                q = sym._assemble(u, z)
+                f = ca.Function("chain_sample", [th, u, z], [q[self._out_rows], sym.residual_expr(q, th)])
+            else:  # dropped latents are NaN: outputs that need them must not be fitted
+                cols, rows = self._keep
+                zf = ca.SX(np.full(len(sym.i_dep), np.nan))
+                for k, c in enumerate(cols):
+                    zf[c] = z[k]
+                q = sym._assemble(u, zf)
+                f = ca.Function("chain_sample", [th, u, z], [q[self._out_rows], sym.residual_expr(q, th)[rows]])
         elif self.formulation == "newton":
             nw = sym.newton_closure_function(self.newton_iterations)
             th = ca.SX.sym("theta", n_p)
@@ -255,6 +269,51 @@ class ClosedChainModel(MeasurementModel):
             return Y, ca.vec(G)
         Y = f(TH, U, A)
         return Y, (ca.SX if self.symbol == "SX" else ca.MX).zeros(0, 1)
+
+    def focus(self, fit_outputs: list[str]) -> "ClosedChainModel":
+        """Drop the loops no fit output depends on (simultaneous formulation).
+
+        Per sample, the loop equations g(q, θ) = 0 in the dependent coordinates z are put in
+        block-triangular form (``Sparsity.btf``). The blocks kept are those holding a z that
+        a fit output depends on, closed under "a kept block's equations involve z of block b".
+        The other blocks only determine coordinates downstream of the fit (e.g. the DIP chain
+        when only PIP-side sensors are fitted): for any θ they are solved alongside and leave
+        the optimum unchanged, so their variables and constraints are left out of the NLP.
+        Returns ``self`` when nothing can be dropped."""
+        import copy
+
+        if self.formulation != "simultaneous" or self._keep is not None:
+            return self
+        f = self._per_sample()
+        th = ca.SX.sym("th", f.size1_in(0))
+        u = ca.SX.sym("u", f.size1_in(1))
+        z = ca.SX.sym("z", f.size1_in(2))
+        Y, G = f(th, u, z)
+        fit = [self.output_index(n) for n in fit_outputs]
+        need = {int(c) for c in np.flatnonzero(np.array(ca.DM(ca.jacobian(Y[fit], z).sparsity(), 1)).any(axis=0))}
+        sp = ca.jacobian(G, z).sparsity()
+        nb, rowperm, colperm, rowblock, colblock, _, _ = sp.btf()
+        blocks = [(list(rowperm[rowblock[b]:rowblock[b + 1]]), list(colperm[colblock[b]:colblock[b + 1]]))
+                  for b in range(nb)]
+        if any(len(r) != len(c) for r, c in blocks):
+            return self
+        pattern = np.array(ca.DM(sp, 1)) > 0
+        block_of = {c: b for b, (_, cols) in enumerate(blocks) for c in cols}
+        keep = {block_of[c] for c in need}
+        while True:
+            more = {block_of[c] for b in keep for r in blocks[b][0] for c in np.flatnonzero(pattern[r])} - keep
+            if not more:
+                break
+            keep |= more
+        cols = sorted(c for b in keep for c in blocks[b][1])
+        rows = sorted(r for b in keep for r in blocks[b][0])
+        if len(cols) == self.n_latent:
+            return self
+        out = copy.copy(self)
+        out._functions = {}
+        out._keep = (cols, rows)
+        out.n_latent = len(cols)
+        return out
 
     # ----------------------------------------------------------------- numeric
     @property
@@ -324,7 +383,8 @@ class ClosedChainModel(MeasurementModel):
     def latent_guess(self, theta, U):
         if not self.n_latent:
             return np.zeros((0, U.shape[1]))
-        return self._guesses(theta, U)[:, self.sym.i_dep].T
+        Z = self._guesses(theta, U)[:, self.sym.i_dep].T
+        return Z if self._keep is None else Z[self._keep[0]]
 
 
 class CableModel(MeasurementModel):

@@ -155,6 +155,8 @@ class CalibrationProblem:
             raise ProblemError(f"{name}: no fit channel (use = \"fit\")")
         for c in self.channels:
             model.output_index(c.output, where=f"channel '{c.column}'")
+        # the NLP needs only what the fit channels depend on (predictions stay complete)
+        self.model = model = model.focus([c.output for c in self.fit_channels])
         given = {s.name: s for s in (inputs or [])}
         for n in given:
             if n not in model.inputs:
