@@ -199,3 +199,20 @@ def test_focus_keeps_every_loop_an_output_depends_on(finger):
     model = ClosedChainModel(finger, ["exo_mcp", "exo_pip", "exo_dip"], ["exo_pip_base", "mcp", "pip", "dip"])
     assert model.focus(["dip"]).n_latent == 6
     assert model.focus(["mcp"]).n_latent == 2  # the MCP slider-crank alone
+
+
+def test_compiled_simultaneous_nlp_gives_the_expanded_solution(finger):
+    """The closed-chain NLP with latent coordinates, evaluated by compiled per-sample blocks
+    (compiled_nlp.build_latent), reaches the expanded formulation's iterates and optimum."""
+    from exo_opt.calibration import SolverSettings
+
+    names = ["x_A", "y_A", "l_CD", "l_AH", "l_FG", "l_GH"]
+    a = finger_problem(finger, 0.003, names)
+    b = finger_problem(finger, 0.003, names)
+    b.settings = SolverSettings(compile=False)
+    rows = a.fit_rows()
+    sa, sb = a.solve(None, rows), b.solve(None, rows)
+    assert a.compiled and not b.compiled
+    assert sa.success and sb.success and sa.iterations == sb.iterations
+    assert np.max(np.abs(sa.theta - sb.theta)) < 1e-10 and sa.cost == pytest.approx(sb.cost, rel=1e-12)
+    assert np.max(np.abs(sa.Z - sb.Z)) < 1e-9

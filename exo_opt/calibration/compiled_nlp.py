@@ -11,6 +11,11 @@ hash under ``$EXO_OPT_CACHE`` and loaded as ``casadi.external`` functions. IPOPT
 f (with its compiled Jacobian for CasADi's multiplier bookkeeping), ``grad_f`` and the exact
 ``hess_lag`` from them. Numbers are identical to the expanded formulation (tested); only
 the evaluation is faster.
+
+:func:`build` also does variable projection of affine parameters; :func:`build_latent` does
+the same compilation for models with per-sample latent variables and constraints (the
+simultaneous closed-chain formulation), assembling the sparse constraint Jacobian and
+Lagrangian Hessian from per-sample blocks.
 """
 
 from __future__ import annotations
@@ -192,3 +197,81 @@ def _scatter(xp, xl, nonlin: list[int], lin: list[int], n: int):
     for k, i in enumerate(lin):
         parts[i] = xl[k]
     return ca.vertcat(*parts)
+
+
+def eligible_latent(model) -> bool:
+    """Pointwise SX model with per-sample latent variables and constraints (the simultaneous
+    closed-chain formulation), and a C compiler on the machine."""
+    return bool(model.pointwise and model.n_latent > 0 and model.symbol == "SX" and find_compiler())
+
+
+def build_latent(model, theta_of_x, n_free: int, rows: list[int], N: int, prior_weight: np.ndarray,
+                 opts: dict, name: str):
+    """IPOPT solver over [x; vec Z] with the constraints vec G (same layout and parameters
+    [vec U, vec A, vec Y, vec W, mu] as the expanded simultaneous formulation), evaluated by
+    compiled per-sample functions.
+
+    Sample k contributes c_k(x, z_k) = ½‖w_k ⊙ (ŷ_k − y_k)‖² and its equations G_k(x, z_k) = 0.
+    Compiled and mapped over the samples: c; (c, ∇_x c summed, ∇_z c per sample); G;
+    (∂G_k/∂x, ∂G_k/∂z_k); and the Hessian blocks of L_k = σ c_k + λ_kᵀ G_k (∇²_xx summed,
+    ∇²_xz and ∇²_zz per sample). The sparse NLP matrices are assembled from the blocks:
+
+        ∇g = [ [∂G_k/∂x]_k (stacked)  |  blockdiag_k ∂G_k/∂z_k ],
+        ∇²L = [ Σ_k ∇²_xx L_k + σ W_p²   [∇²_xz L_k]_k ]
+              [        ·                 blockdiag_k ∇²_zz L_k ]   (upper triangle).
+
+    Same numbers as the expanded formulation (tested); only the evaluation is faster."""
+    nu, na, ny, nz = len(model.inputs), model.n_aux, len(rows), model.n_latent
+    x = ca.SX.sym("x", n_free)
+    z = ca.SX.sym("z", nz)
+    u, a = ca.SX.sym("u", nu), ca.SX.sym("a", na)
+    y, w = ca.SX.sym("y", ny), ca.SX.sym("w", ny)
+    Yh, G = model.symbolic(theta_of_x(x), u, a, z)
+    G = ca.vec(G)
+    ng = G.numel()
+    sig, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", ng)
+    c = 0.5 * ca.sumsqr(w * (Yh[rows, :] - y))
+    Lk = sig * c + ca.dot(lam, G)
+    Hxx, _ = ca.hessian(Lk, x)
+    ins = [x, z, u, a, y, w]
+    per_sample = {  # name: (outputs, summed?)
+        "c": ([c], [True]),
+        "g": ([c, ca.gradient(c, x), ca.gradient(c, z)], [True, True, False]),
+        "G": ([G], [False]),
+        "J": ([ca.densify(ca.jacobian(G, x)), ca.densify(ca.jacobian(G, z))], [False, False]),
+        "H": ([ca.densify(Hxx), ca.densify(ca.jacobian(ca.gradient(Lk, x), z)),
+               ca.densify(ca.hessian(Lk, z)[0])], [True, False, False]),
+    }
+    tag = f"lt_{name}"[:40]
+    mapped = {}
+    for key, (outs, red) in per_sample.items():
+        args = ins + ([sig, lam] if key == "H" else [])
+        fm = ca.Function(f"lt_{key}1", args, outs).map(N, [False] * len(args), red)
+        mapped[key] = ca.Function(f"{tag}_{key}", fm.mx_in(), fm.call(fm.mx_in()))
+    lib = _library(list(mapped.values()) + [mapped[k].jacobian() for k in ("c", "G")], tag)
+    ext = {key: ca.external(f"{tag}_{key}", str(lib)) for key in mapped}
+
+    n_par = (nu + na + 2 * ny) * N + n_free
+    P = ca.MX.sym("p", n_par)
+    data, mu = _unpack(P, nu, na, ny, N)
+    X = ca.MX.sym("x", n_free + nz * N)
+    xs, Zm = X[:n_free], ca.reshape(X[n_free:], nz, N)
+    args = [xs, Zm, *data]
+    pw, pw2 = ca.DM(prior_weight), ca.DM(prior_weight ** 2)
+    prior = 0.5 * ca.sumsqr(pw * (xs - mu))
+    f = ext["c"](*args) + prior
+    g = ca.vec(ext["G"](*args))
+    fv, gx, gz = ext["g"](*args)
+    Jx, Jz = ext["J"](*args)
+    jac = ca.horzcat(ca.vertcat(*ca.horzsplit(Jx, n_free)), ca.diagcat(*ca.horzsplit(Jz, nz)))
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng * N)
+    Hxx, Hxz, Hzz = ext["H"](*args, lam_f, ca.reshape(lam_g, ng, N))
+    H = ca.blockcat([[Hxx + lam_f * ca.diag(pw2), Hxz],
+                     [ca.MX(nz * N, n_free), ca.diagcat(*ca.horzsplit(Hzz, nz))]])
+    opts = dict(opts)
+    opts["grad_f"] = ca.Function("nlp_grad_f", [X, P], [fv + prior, ca.vertcat(gx + pw2 * (xs - mu), ca.vec(gz))],
+                                 ["x", "p"], ["f", "grad"])
+    opts["jac_g"] = ca.Function("nlp_jac_g", [X, P], [g, jac], ["x", "p"], ["g", "jac_g_x"])
+    opts["hess_lag"] = ca.Function("nlp_hess_l", [X, P, lam_f, lam_g], [ca.triu(H)],
+                                   ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return ca.nlpsol(name, "ipopt", {"x": X, "p": P, "f": f, "g": g}, opts)

@@ -315,6 +315,15 @@ class CalibrationProblem:
             except CompilationError as exc:
                 warnings.warn(f"{exc}; evaluating the calibration NLP with the CasADi virtual machine",
                               RuntimeWarning)
+        elif (self.settings.compile and self.settings.hessian == "exact" and m.n_latent
+              and compiled_nlp.eligible_latent(m)):
+            try:
+                solver = compiled_nlp.build_latent(m, lambda xs: base + ca.DM(sel) @ (ca.DM(p.scale) * xs),
+                                                   p.n_free, rows, N, pw, opts, solver_name)
+                self.compiled = True
+            except CompilationError as exc:
+                warnings.warn(f"{exc}; evaluating the calibration NLP with the CasADi virtual machine",
+                              RuntimeWarning)
         if solver is None:
             solver = ca.nlpsol(solver_name, "ipopt", {"x": xz, "p": par, "f": f, "g": g}, opts)
         lbx = np.concatenate([(p.lower[p.free] - p.nominal[p.free]) / p.scale, np.full(Z.numel(), -np.inf)])
