@@ -174,7 +174,7 @@ def build(model, theta_of_x, n_free: int, rows: list[int], N: int, prior_weight:
     # the objective scale as a parameter: the full problem's gradient-based scale at the start
     # (IPOPT's rule, min(1, 100/‖∇f(x0)‖∞)), so the tolerance means what it means there
     scale = ca.MX.sym("obj_scale")
-    P = ca.vertcat(P, scale)
+    P_data, P = P, ca.vertcat(P, scale)
     fv, gv = ext["g"](X, *data)
     fv = fv + 0.5 * ca.sumsqr(ca.DM(prior_weight) * (X - mu))
     gv = gv + pw2[nonlin] * (X[nonlin] - mu[nonlin])
@@ -186,7 +186,7 @@ def build(model, theta_of_x, n_free: int, rows: list[int], N: int, prior_weight:
                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     opts.setdefault("ipopt.nlp_scaling_method", "none")
     solver = ca.nlpsol(name, "ipopt", {"x": Xp, "p": P, "f": scale * full_xf(X)}, opts)
-    return solver, ca.Function(f"{name}_complete", [Xp, P[:-1]], [X], ["x", "p"], ["x_full"]), full_gradient
+    return solver, ca.Function(f"{name}_complete", [Xp, P_data], [X], ["x", "p"], ["x_full"]), full_gradient
 
 
 def _scatter(xp, xl, nonlin: list[int], lin: list[int], n: int):
