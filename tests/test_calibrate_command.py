@@ -1,4 +1,4 @@
-"""``exo-opt calibrate`` end to end and every bad-input path of issue §5 (one line, non-zero, no result)."""
+"""``exo-opt calibrate`` end to end and every bad-input path (one line, non-zero, no result)."""
 
 from __future__ import annotations
 

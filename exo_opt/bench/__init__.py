@@ -27,7 +27,7 @@ class BenchCase:
 
     name: stable case name (JSON contract); baseline: what the baseline is;
     setup: builds the two callables; repeats: timed calls of each; target: the
-    target from the issue in words (reported, never asserted).
+    performance target in words (reported, never asserted).
     """
 
     name: str

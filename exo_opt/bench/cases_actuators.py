@@ -1,4 +1,4 @@
-"""Actuator benchmarks (issue targets: backlash identification on a 20 000-sample recording
+"""Actuator benchmarks (targets: backlash identification on a 20 000-sample recording
 ≤ 1 s; simulation of a 40 s SEA-testbed recording at 500 Hz ≤ 1 s).
 
 - ``backlash_identification_20k``: the ``sea_backlash`` problem on a recording in memory

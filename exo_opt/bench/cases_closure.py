@@ -1,4 +1,4 @@
-"""Closure benchmarks on the index-finger module (issue targets: ≤ 50 µs per configuration
+"""Closure benchmarks on the index-finger module (targets: ≤ 50 µs per configuration
 through the Python API; ≥ 10⁴ configurations in ≤ 0.5 s batched)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Allocation, controller and torque-map benchmarks (issue targets: finger control step
+"""Allocation, controller and torque-map benchmarks (targets: finger control step
 ≤ 50 µs in Python and ≤ 5 µs as generated C; cable tension QP ≤ 30 µs Python and ≤ 10 µs C;
 a 101×101 finger torque map ≤ 2 s).
 

@@ -1,4 +1,4 @@
-"""Model-doctor benchmarks (issue targets: diagnosis of a 20 k-sample recording ≤ 30 s with
+"""Model-doctor benchmarks (targets: diagnosis of a 20 k-sample recording ≤ 30 s with
 progress shown, per stage; false-positive rate on clean recordings ≤ 5 %; exact effect set
 on mixed hidden-effect recordings).
 
