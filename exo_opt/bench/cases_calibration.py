@@ -26,11 +26,15 @@ ROOT = Path(__file__).resolve().parents[2]
 PROBLEMS = ROOT / "problems"
 
 
-def _problem(name: str, data: Path | None = None):
+def _problem(name: str, data: Path | None = None, **settings):
+    """The problem file's calibration problem and the bench's fit rows; ``settings``
+    override :class:`~exo_opt.calibration.SolverSettings` fields."""
     from ..kinds import load_problem
 
     task = load_problem(PROBLEMS / f"{name}.toml")
     pb = task.problem(data)
+    for k, v in settings.items():
+        setattr(pb.settings, k, v)
     # samples the nominal model can evaluate (closure-based residuals need them; the
     # simultaneous formulation would not), drawn like the problem's own selection
     ok = np.all(np.isfinite(pb.predictions(pb.theta_nominal, pb.data)), axis=0)
@@ -53,6 +57,10 @@ def _vs_scipy(name: str, data: Path | None = None):
                 "cost exo / scipy": f"{sol.cost:.6g} / {base['cost']:.6g}",
                 "scipy function evaluations": base["iterations"],
                 "eliminated by variable projection": ", ".join(sol.eliminated) or "none"}
+        if sol.eliminated:  # the same solve without variable projection
+            full, _ = _problem(name, data, separable=False)
+            fs = full.solve(None, rows, identifiability=False)
+            info["without variable projection"] = f"{fs.time_s * 1e3:.1f} ms, {fs.iterations} iterations"
         if getattr(pb.model, "formulation", None) == "simultaneous":
             info["same solve, rootfinder formulation"] = _rootfinder_time(name, data, rows)
         return (lambda: pb.solve(None, rows, identifiability=False)), (lambda: scipy_least_squares(pb, rows)), info

@@ -91,13 +91,20 @@ def _sample_functions(model, theta_of_x, n_free: int, rows: list[int], N: int, n
         nonlin = [i for i in range(n_free) if i not in set(linear)]
         per_sample = {"c": [c], "g": [c, g[nonlin]], "h": [H[nonlin, :]],
                       "gl": [g[linear]], "m": [H[linear, linear]]}
-    tag = f"ls_{name}"[:40]
-    mapped = {}
-    for key, outs in per_sample.items():
-        fm = ca.Function(f"ls_{key}1", ins, outs).map(N, [False] * 5, [True] * len(outs))
-        mapped[key] = ca.Function(f"{tag}_{key}", fm.mx_in(), fm.call(fm.mx_in()))
     # Jacobians of what enters f: CasADi differentiates the NLP's f once at set-up
-    lib = _library(list(mapped.values()) + [mapped[k].jacobian() for k in ("c", "gl", "m") if k in mapped], tag)
+    return _compile_mapped({k: (ins, outs, [True] * len(outs)) for k, outs in per_sample.items()},
+                           N, f"ls_{name}"[:40], ("c", "gl", "m"))
+
+
+def _compile_mapped(per_sample: dict, N: int, tag: str, differentiable: tuple) -> dict:
+    """Per-sample SX functions {key: (inputs, outputs, summed?)} mapped over N samples (summed
+    outputs reduced), generated as one C library (with the Jacobians of the ``differentiable``
+    keys), compiled and cached (:func:`_library`), loaded as ``casadi.external`` functions."""
+    mapped = {}
+    for key, (args, outs, red) in per_sample.items():
+        fm = ca.Function(f"{tag[:2]}_{key}1", args, outs).map(N, [False] * len(args), red)
+        mapped[key] = ca.Function(f"{tag}_{key}", fm.mx_in(), fm.call(fm.mx_in()))
+    lib = _library(list(mapped.values()) + [mapped[k].jacobian() for k in differentiable if k in mapped], tag)
     return {key: ca.external(f"{tag}_{key}", str(lib)) for key in mapped}
 
 
@@ -242,14 +249,8 @@ def build_latent(model, theta_of_x, n_free: int, rows: list[int], N: int, prior_
         "H": ([ca.densify(Hxx), ca.densify(ca.jacobian(ca.gradient(Lk, x), z)),
                ca.densify(ca.hessian(Lk, z)[0])], [True, False, False]),
     }
-    tag = f"lt_{name}"[:40]
-    mapped = {}
-    for key, (outs, red) in per_sample.items():
-        args = ins + ([sig, lam] if key == "H" else [])
-        fm = ca.Function(f"lt_{key}1", args, outs).map(N, [False] * len(args), red)
-        mapped[key] = ca.Function(f"{tag}_{key}", fm.mx_in(), fm.call(fm.mx_in()))
-    lib = _library(list(mapped.values()) + [mapped[k].jacobian() for k in ("c", "G")], tag)
-    ext = {key: ca.external(f"{tag}_{key}", str(lib)) for key in mapped}
+    ext = _compile_mapped({k: (ins + ([sig, lam] if k == "H" else []), outs, red)
+                           for k, (outs, red) in per_sample.items()}, N, f"lt_{name}"[:40], ("c", "G"))
 
     n_par = (nu + na + 2 * ny) * N + n_free
     P = ca.MX.sym("p", n_par)
