@@ -16,7 +16,7 @@ Problem file (TOML, SI units)::
     velocity = { j1 = "qd1" }            # optional [rad/s]; else differentiated
     scale = { tau1 = 13.6 }              # optional: recorded value × factor = SI value
     [settings]
-    nominal = "trusted"                  # URDF inertials are trusted
+    nominal = "trusted"                  # URDF inertials are trusted ("refit": re-identified first)
     cutoff = 5.0                         # optional low-pass cut-off [Hz] (default: from the spectrum)
     rest_velocity = 1e-3                 # optional: |q̇| below it is rest [rad/s] (default: from the noise)
     velocity_scale = 1e-4                # optional: v_s of the smooth Coulomb sign [rad/s] (default: rest/10)
@@ -56,9 +56,13 @@ VOCABULARY = {"viscous_friction": "viscous_friction", "coulomb_friction": "joint
 ``coulomb_friction`` is the joint-torque form, :mod:`exo_opt.effects.joint_coulomb_friction`)."""
 
 
+NOMINAL_MODES = ("trusted", "refit")
+
+
 @dataclass
 class RigidBodySettings:
-    """nominal: "trusted" (URDF inertials); rest_velocity: |q̇| at or below it is rest [rad/s]
+    """nominal: "trusted" (URDF inertials) or "refit" (inertials re-identified from the
+    recording before the diagnosis, see :meth:`RigidBodyProblem.refit_nominal`); rest_velocity: |q̇| at or below it is rest [rad/s]
     (None: 3 × the filtered velocity's white noise per joint, σ_v,raw·√(2 f_c Δt)); velocity_scale: v_s of the smooth
     Coulomb sign [rad/s] (None: rest_velocity/10); max_delay [s]; min_motion:
     smallest joint range worth testing [rad | m]; min_levels: fewer distinct torque values
@@ -85,9 +89,9 @@ def settings_from_table(table: dict, where: str) -> RigidBodySettings:
     cond = {f.name for f in fields(Conditioning)}
     kw = {k: table.pop(k) for k in list(table) if k in rb}
     ck = {k: table.pop(k) for k in list(table) if k in cond}
-    if kw.get("nominal", "trusted") != "trusted":
-        raise ProblemError(f"{where} [settings]: nominal = {kw['nominal']!r} is not available; valid: 'trusted' "
-                           f"(the URDF inertials; re-identification first is not implemented in this plant)")
+    if kw.get("nominal", "trusted") not in NOMINAL_MODES:
+        raise ProblemError(f"{where} [settings]: nominal = {kw['nominal']!r} is not valid; valid: "
+                           f"'trusted' (the URDF inertials) or 'refit' (re-identified from the recording first)")
     try:
         wf = workflow_settings(table, where)
     except UnknownName as e:
@@ -269,6 +273,53 @@ class RigidBodyProblem:
                     f"{np.std(yr):.3g} N·m")
         return None
 
+    def refit_nominal(self, crec: Recording, model: RigidBodyModel, info: dict) -> dict:
+        """Re-identify the link inertials from the conditioned recording and make them the
+        nominal model (``[settings] nominal = "refit"``), in place.
+
+        The physically consistent estimate of :mod:`exo_opt.dynamics.identification`, with
+        the velocity-odd joint terms beside the inertials so that friction does not bend them:
+        x̂ = argmin ‖W(Y π + F φ − τ)‖² + λ·(log-det divergence of π from the URDF), F the
+        viscous and smooth-Coulomb columns of every fitted joint (torque offsets and rotor
+        inertias are left out: over a recording's range an offset is largely reproduced by the
+        gravity parameters and a rotor inertia by the joint's own link inertia, so fitting
+        them here would split those directions arbitrarily and hand the doctor effects that
+        are not there). The fit uses the joints whose torque channel can be tested (moving,
+        not quantized); the nominal torque of every joint becomes Y π̂ alone, and the doctor
+        then looks for the joint effects in τ − Y π̂ as with trusted inertials. What the
+        refit inertials absorb cannot be named afterwards: most of a torque offset and the
+        rotor inertia where the joint's diagonal inertia is a base parameter.
+        Returns what was done (``conditioning.refit`` of the result)."""
+        from exo_opt.dynamics.identification import FrictionModel, identify, make_setup, rms_per_joint
+
+        cp, ct = self.columns["position"], self.columns["torque"]
+        fit = np.array([np.ptp(crec[cp[j]]) >= self.settings.min_motion
+                        and info.get("levels", {}).get(j, self.settings.min_levels) >= self.settings.min_levels
+                        for j in self.joints])
+        if not fit.any():
+            return {"refitted": False, "reason": "no joint moves with an unquantized torque"}
+        q = np.column_stack([crec[cp[j]] for j in self.joints])
+        v = np.column_stack([crec[velocity_column(j)] for j in self.joints])
+        a = np.column_stack([crec[acceleration_column(j)] for j in self.joints])
+        tau = np.column_stack([crec[ct[j]] for j in self.joints])
+        rest = np.median([info.get("rest_velocity", {}).get(j, 1e-3) for j in self.joints])
+        setup = make_setup(model, FrictionModel(velocity_scale=float(self.settings.velocity_scale or rest),
+                                                terms=("viscous", "coulomb")), fit=fit)
+        ident = identify(setup, (q, v, a, tau))
+        ni = setup.n_inertial
+        Y = model.regressor(q, v, a)
+        urdf = np.column_stack([crec[rigid_column(j)] for j in self.joints])
+        pred = np.einsum("nkp,p->nk", Y, ident.x[:ni])
+        for i, j in enumerate(self.joints):
+            crec.columns[rigid_column(j)] = pred[:, i]
+        joint_terms = np.einsum("nkp,p->nk", setup.friction.columns(v, a), ident.x[ni:])
+        rms_u, rms_r = rms_per_joint(urdf + joint_terms, tau), rms_per_joint(pred + joint_terms, tau)
+        return {"refitted": True, "joints": [j for j, f in zip(self.joints, fit) if f],
+                "base_parameters": len(setup.base.independent),
+                "rms_urdf": {j: float(rms_u[i]) for i, j in enumerate(self.joints) if fit[i]},
+                "rms_refit": {j: float(rms_r[i]) for i, j in enumerate(self.joints) if fit[i]},
+                "min_pseudo_inertia_eigenvalue": float(np.min(ident.min_eigenvalues()))}
+
     def plant(self, joint: str, model: RigidBodyModel, rest_velocity: dict | None = None) -> JointPlant:
         rest = self.settings.rest_velocity or (rest_velocity or {}).get(joint, 1e-3)
         return JointPlant(joint, self.columns["position"][joint], self.columns["torque"][joint], rest_velocity=rest,
@@ -281,11 +332,17 @@ class RigidBodyProblem:
     # --------------------------------------------------------------------- run
     def diagnose(self, rec: Recording, model: RigidBodyModel, seed: int = 0, progress: bool = False,
                  fit_samples: int | None = None) -> "RigidBodyDiagnosis":
-        """Condition ``rec`` (SI, merged) and diagnose every joint (see module docstring)."""
+        """Condition ``rec`` (SI, merged), re-identify the inertials first when ``nominal =
+        "refit"`` (:meth:`refit_nominal`), and diagnose every joint (see module docstring)."""
         crec, info = self.condition(rec, model)
         wf = self.settings.workflow
         settings = replace(wf, seed=int(seed),
                            fit=replace(wf.fit, fit_samples=int(fit_samples)) if fit_samples is not None else wf.fit)
+        if self.settings.nominal == "refit" and len(crec) >= 16:
+            info["refit"] = self.refit_nominal(crec, model, info)
+        return RigidBodyDiagnosis(self, crec, info, self._diagnose_joints(crec, info, model, settings, progress))
+
+    def _diagnose_joints(self, crec, info, model, settings, progress) -> list[JointResult]:
         results = []
         for j in self.joints:
             plant = self.plant(j, model, info.get("rest_velocity"))
@@ -295,7 +352,7 @@ class RigidBodyProblem:
                 continue
             d = Workflow(plant, crec, self.effect_names(), settings, progress).run()
             results.append(JointResult(j, plant, d))
-        return RigidBodyDiagnosis(self, crec, info, results)
+        return results
 
     def run(self, options) -> "RigidBodyDiagnosis":
         paths = [Path(p) for p in (options.data_files or ([options.data] if options.data else []))]
