@@ -43,6 +43,7 @@ import numpy as np
 from exo_opt import effects as fx
 from exo_opt.diagnosis.plant import Recording
 from exo_opt.dynamics.rigid_body import RigidBodyModel
+from exo_opt.dynamics.closed_chain import rigid_body_model
 from exo_opt.diagnosis.rigid_body import (Conditioning, JointPlant, acceleration_column,
                                           direction_column, resample_uniform, rigid_column, velocity_column)
 from exo_opt.diagnosis.search import Diagnosis, DiagnosisSettings, Workflow
@@ -172,7 +173,7 @@ class RigidBodyProblem:
             path = Path(data[0]).resolve().parent / self.model_beside_data
         else:
             raise ProblemError(f"{self.source}: no model: give 'model', 'model_beside_data' or --model URDF")
-        return RigidBodyModel(path, self.joints)
+        return rigid_body_model(path, self.joints)
 
     def read(self, paths: list[str | Path]) -> Recording:
         """Merged recording with scale factors applied (SI units), checked."""
@@ -534,6 +535,6 @@ def load(path: Path, table: dict) -> RigidBodyProblem:
     if model is not None and not model.is_file():
         raise ProblemError(f"{where}: model file not found: {model}")
     if model is not None:
-        RigidBodyModel(model, joints)  # unknown joints are a load-time error
+        rigid_body_model(model, joints)  # unknown joints are a load-time error
     return RigidBodyProblem(str(table.get("name", path.stem)), joints, cols, model, table.get("model_beside_data"),
                             cands, settings, where)

@@ -1,4 +1,5 @@
-"""Forward simulation of a URDF open chain with hidden joint effects (test recordings).
+"""Forward simulation of a URDF chain, open or with loop joints, with hidden joint effects
+(test recordings).
 
 A code path independent of the one the doctor fits with (which evaluates inverse dynamics,
 RNEA, on filtered and differentiated measurements): the motion is *integrated* from the
@@ -6,6 +7,12 @@ forward dynamics, Pinocchio's articulated-body algorithm, with classic RK4 at ``
 
     q̈ = ABA(q, q̇, τ_cmd − τ_f(q̇)),   rotor inertia I_a as ``model.armature`` (inside ABA),
     τ_f = b q̇ + F_c sign(q̇)           (exact sign, the effects' exact parts),
+
+on a model with loop joints the whole tree state (q, q̇) is integrated with the tree
+acceleration of Pinocchio's constrained dynamics, ``pin.constraintDynamics``, each loop joint
+a 3D rigid constraint between its two frames with Baumgarte stabilization of the drift (the
+KKT system of the tree and its loop forces, not the projected equations Tᵀ RNEA the fit
+uses), the controller acting on the independent joints without gravity feed-forward;
 
 driven by a PD controller with gravity feed-forward tracking a multi-sine reference,
 τ_cmd = g(q) + K_p (q_r − q) + K_d (q̇_r − q̇). The recorded torque is the command, with
@@ -51,11 +58,13 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
     noise σ: torque [N·m], position [rad], velocity [rad/s] (None: no velocity column)."""
     import pinocchio as pin
 
-    from exo_opt.dynamics.rigid_body import RigidBodyModel
+    from exo_opt.dynamics.closed_chain import ClosedChainModel, loop_constraints, rigid_body_model
 
-    rb = RigidBodyModel(urdf, joints)
+    rb = rigid_body_model(urdf, joints)
+    loops = isinstance(rb, ClosedChainModel)
     model = rb.model.copy()
     data = model.createData()
+    iv = rb.system.indices(joints) if loops else rb.iv
     hidden = {j: list(v) for j, v in (hidden or {}).items()}
     nj = len(joints)
     visc, coul, off, delay = np.zeros(nj), np.zeros(nj), np.zeros(nj), np.zeros(nj)
@@ -68,7 +77,7 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
             elif e.name == "torque_offset":
                 off[i] = e.values["torque"]
             elif e.name == "actuator_inertia":
-                model.armature[rb.iv[i]] += e.values["inertia"]
+                model.armature[iv[i]] += e.values["inertia"]
             elif e.name == "time_delay":
                 delay[i] = e.values["delay"]
             else:
@@ -94,40 +103,57 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
         k = int(round(2 * t / dt_sim))
         return QR[k], VR[k]
 
-    qf, vf = pin.neutral(model), np.zeros(model.nv)
-    whole = model.nq == nj and model.nv == nj and np.array_equal(rb.iq, np.arange(nj)) and np.array_equal(rb.iv, np.arange(nj))
+    if loops:
+        cms, cds = loop_constraints(model, rb.system)
+        pin.initConstraintDynamics(model, data, cms, cds)
+        prox = pin.ProximalSettings(1e-12, 1e-10, 20)
 
-    def full(q, v):
-        if whole:
-            return q, v
-        qq, vv = qf.copy(), vf.copy()
-        qq[rb.iq], vv[rb.iv] = q, v
-        return qq, vv
+        def command(t, q, v):  # PD on the independent joints (no gravity feed-forward here)
+            qr, vr = ref(t)
+            return ex.kp * (qr - q[iv]) + ex.kd * (vr - v[iv])
 
-    def command(t, q, v):
-        qr, vr = ref(t)
-        qq, _ = full(q, v)
-        g = pin.computeGeneralizedGravity(model, data, qq)[rb.iv]
-        return g + ex.kp * (qr - q) + ex.kd * (vr - v)
+        def accel(t, q, v):  # q, v: tree state
+            tt = np.zeros(model.nv)
+            tt[iv] = command(t, q, v) - visc * v[iv] - coul * np.sign(v[iv])
+            return pin.constraintDynamics(model, data, q, v, tt, cms, cds, prox)
+    else:
+        qf, vf = pin.neutral(model), np.zeros(model.nv)
+        whole = (model.nq == nj and model.nv == nj and np.array_equal(rb.iq, np.arange(nj))
+                 and np.array_equal(rb.iv, np.arange(nj)))
 
-    def accel(t, q, v):
-        tau = command(t, q, v) - visc * v - coul * np.sign(v)
-        qq, vv = full(q, v)
-        if whole:
-            return pin.aba(model, data, qq, vv, tau)
-        tt = np.zeros(model.nv)
-        tt[rb.iv] = tau
-        return pin.aba(model, data, qq, vv, tt)[rb.iv]
+        def full(q, v):
+            if whole:
+                return q, v
+            qq, vv = qf.copy(), vf.copy()
+            qq[rb.iq], vv[rb.iv] = q, v
+            return qq, vv
+
+        def command(t, q, v):
+            qr, vr = ref(t)
+            qq, _ = full(q, v)
+            g = pin.computeGeneralizedGravity(model, data, qq)[rb.iv]
+            return g + ex.kp * (qr - q) + ex.kd * (vr - v)
+
+        def accel(t, q, v):
+            tau = command(t, q, v) - visc * v - coul * np.sign(v)
+            qq, vv = full(q, v)
+            if whole:
+                return pin.aba(model, data, qq, vv, tau)
+            tt = np.zeros(model.nv)
+            tt[rb.iv] = tau
+            return pin.aba(model, data, qq, vv, tt)[rb.iv]
 
     every = max(1, int(round(1.0 / (rate * dt_sim))))
     q, v = ref(0.0)[0].copy(), np.zeros(nj)
+    if loops:  # integrate the tree state from the closed start
+        q, v = rb.close(q), np.zeros(model.nv)
     T, Q, V, U = [], [], [], []
     for k in range(n_steps + 1):
         t = k * dt_sim
         if k % every == 0:
             T.append(t)
-            Q.append(q.copy())
-            V.append(v.copy())
+            Q.append(q[iv].copy() if loops else q.copy())
+            V.append(v[iv].copy() if loops else v.copy())
             U.append(command(t, q, v))
         if k == n_steps:
             break

@@ -3,6 +3,9 @@ parameters and inertial/friction identification from joint-torque recordings.
 
 - :mod:`exo_opt.dynamics.rigid_body`: :class:`RigidBodyModel` (Pinocchio, restricted to the
   actuated joints, the others locked), RNEA and the regressor τ = Y(q, q̇, q̈) π.
+- :mod:`exo_opt.dynamics.closed_chain`: :class:`ClosedChainModel`, the same interface for a
+  URDF with loop joints (τ_a = Tᵀ RNEA on the independent joints), and ``rigid_body_model``,
+  which picks one of the two for a file.
 - :mod:`exo_opt.dynamics.base_parameters`: base parameters by QR with column pivoting.
 - :mod:`exo_opt.dynamics.pseudo_inertia`: pseudo-inertia matrices and their log-Cholesky
   parametrization (physical consistency).

@@ -47,6 +47,7 @@ from exo_opt.dynamics.identification import (FRICTION_TERMS, FrictionModel, Iden
                                              make_setup)
 from exo_opt.dynamics.pseudo_inertia import min_eigenvalues
 from exo_opt.dynamics.rigid_body import RigidBodyModel
+from exo_opt.dynamics.closed_chain import rigid_body_model
 from exo_opt.errors import DataError, InputFileError, ProblemError, UnknownName
 from exo_opt.config import resolve_relative
 from exo_opt.io import savefig_atomic, write_result
@@ -135,7 +136,7 @@ class RigidBodyIdentification:
         return rec
 
     def build_model(self, files: list[Path]) -> RigidBodyModel:
-        return RigidBodyModel(self.model_path(files), self.joints, self.gravity)
+        return rigid_body_model(self.model_path(files), self.joints, self.gravity)
 
     # ------------------------------------------------------------ run
     def run(self, options):

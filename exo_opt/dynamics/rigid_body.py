@@ -26,7 +26,46 @@ PARAMETER_SUFFIXES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", 
 PARAMETER_UNITS = ("kg", "kg·m", "kg·m", "kg·m", "kg·m²", "kg·m²", "kg·m²", "kg·m²", "kg·m²", "kg·m²")
 
 
-class RigidBodyModel:
+class JointTorqueModel:
+    """Names, sizes and units shared by the joint-torque models (open chain here, closed chain
+    in :mod:`exo_opt.dynamics.closed_chain`): a subclass sets ``model`` (Pinocchio),
+    ``joints``, ``kinds`` ("revolute" | "prismatic" per joint) and ``body_links``."""
+
+    # ------------------------------------------------------------ sizes and names
+    @property
+    def n(self) -> int:
+        """Number of actuated joints."""
+        return len(self.joints)
+
+    @property
+    def n_bodies(self) -> int:
+        return len(self.bodies)
+
+    @property
+    def parameter_names(self) -> list[str]:
+        """Names of π: ``<link>.<m|mx|my|mz|Ixx|Ixy|Iyy|Ixz|Iyz|Izz>`` per moving body."""
+        return [f"{b}.{s}" for b in self.body_links for s in PARAMETER_SUFFIXES]
+
+    @property
+    def parameter_units(self) -> list[str]:
+        return [u for _ in self.body_links for u in PARAMETER_UNITS]
+
+    @property
+    def prismatic(self) -> dict[str, bool]:
+        """Whether each actuated joint is prismatic (its coordinate in m, its torque in N)."""
+        return {j: k == "prismatic" for j, k in zip(self.joints, self.kinds)}
+
+    @property
+    def torque_units(self) -> list[str]:
+        return ["N" if k == "prismatic" else "N·m" for k in self.kinds]
+
+    def standard_parameters(self) -> np.ndarray:
+        """π of the URDF inertials (10 per moving body; locked bodies merged)."""
+        return np.concatenate([self.model.inertias[i].toDynamicParameters()
+                               for i in range(1, self.model.njoints)])
+
+
+class RigidBodyModel(JointTorqueModel):
     """Pinocchio model of a URDF restricted to named actuated joints (build, then evaluate).
 
     urdf: path of the URDF file; joints: the actuated joint names, in order (single-DoF:
@@ -69,25 +108,6 @@ class RigidBodyModel:
         self.bodies = [self.model.names[i] for i in range(1, self.model.njoints)]
         self.body_links = [_child_link(self.model, i) for i in range(1, self.model.njoints)]
 
-    # ------------------------------------------------------------ sizes and names
-    @property
-    def n(self) -> int:
-        """Number of actuated joints."""
-        return len(self.joints)
-
-    @property
-    def n_bodies(self) -> int:
-        return len(self.bodies)
-
-    @property
-    def parameter_names(self) -> list[str]:
-        """Names of π: ``<link>.<m|mx|my|mz|Ixx|Ixy|Iyy|Ixz|Iyz|Izz>`` per moving body."""
-        return [f"{b}.{s}" for b in self.body_links for s in PARAMETER_SUFFIXES]
-
-    @property
-    def parameter_units(self) -> list[str]:
-        return [u for _ in self.body_links for u in PARAMETER_UNITS]
-
     @property
     def iq(self) -> np.ndarray:
         """Indices of the actuated joints' coordinates in the Pinocchio configuration."""
@@ -97,20 +117,6 @@ class RigidBodyModel:
     def iv(self) -> np.ndarray:
         """Indices of the actuated joints' velocities in the Pinocchio tangent space."""
         return self._iv
-
-    @property
-    def prismatic(self) -> dict[str, bool]:
-        """Whether each actuated joint is prismatic (its coordinate in m, its torque in N)."""
-        return {j: k == "prismatic" for j, k in zip(self.joints, self.kinds)}
-
-    @property
-    def torque_units(self) -> list[str]:
-        return ["N" if k == "prismatic" else "N·m" for k in self.kinds]
-
-    def standard_parameters(self) -> np.ndarray:
-        """π of the URDF inertials (10 per moving body; locked bodies merged)."""
-        return np.concatenate([self.model.inertias[i].toDynamicParameters()
-                               for i in range(1, self.model.njoints)])
 
     # ------------------------------------------------------------ evaluation
     def configuration(self, q: np.ndarray) -> np.ndarray:

@@ -1,0 +1,44 @@
+"""The model doctor on a loop model: the finger exoskeleton testbed with hidden joint effects.
+
+Run ``python examples/finger_exo_doctor.py OUT_DIR``: it writes OUT_DIR/recording.csv (8 s of
+urdf/index_finger_exo_testbed.urdf integrated with Pinocchio's constrained dynamics through its
+two loops, PD-tracking a multi-sine, with 2 mN·m·s/rad viscous friction hidden on exo_mcp and a
+1 mN·m passive torque on exo_pip; torque noise 0.2 mN·m), diagnoses it with
+problems/finger_exo_diagnosis.toml and writes OUT_DIR/doctor/diagnosis.json and figures.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def record(out_dir: str | Path, seed: int = 2) -> Path:
+    from exo_opt import effects as fx
+    from exo_opt.diagnosis.rigid_body_sim import Excitation, simulate_recording
+    from exo_opt.problems import load_problem
+    from exo_opt.signals.recording import Recording, write_csv
+
+    problem = load_problem(ROOT / "problems" / "finger_exo_diagnosis.toml")
+    hidden = {"exo_mcp": [fx.create("viscous_friction", coefficient=2e-3)],
+              "exo_pip": [fx.create("torque_offset", torque=1e-3)]}
+    # the testbed's inertias are 1e-5..1e-4 kg·m²: PD gains and noise scaled to them
+    excitation = Excitation(amplitude=0.3, centre=(0.15, 0.35), f_min=0.3, f_max=2.0, kp=0.05, kd=1e-3)
+    rec = simulate_recording(str(problem.model_path), problem.joints, hidden, duration=8.0, excitation=excitation,
+                             torque_noise=2e-4, position_noise=2e-5, velocity_noise=1e-3, seed=seed)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "recording.csv"
+    write_csv(path, Recording(rec.columns, rec.source))
+    return path
+
+
+if __name__ == "__main__":
+    from exo_opt.cli import main
+
+    out = sys.argv[1] if len(sys.argv) > 1 else "out/finger_exo"
+    data = record(out)
+    sys.exit(main(["diagnose", str(ROOT / "problems" / "finger_exo_diagnosis.toml"), "--data", str(data),
+                   "--out", str(Path(out) / "doctor")]))
