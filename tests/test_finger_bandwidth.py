@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_opt.control.bandwidth import Chirp, frequency_response
+from exo_opt.control.bandwidth import Chirp
+from exo_opt.signals.metrics import frequency_response
 from exo_opt.control.finger import exo_torque_program
 from exo_opt.control.finger_bandwidth import SEED_BANDWIDTH_MIN_HZ, locked_sea_chirp
 from exo_opt.problems import load_problem
@@ -42,8 +43,8 @@ def test_locked_sea_bandwidth_is_the_motor_servo_loop_and_exceeds_the_seed_bound
     dt = spec.dt
     r = locked_sea_chirp(prog, spec.seas, spec.zero_angles, 0, CHIRP, dt, 0.005)
     fr = frequency_response(dt, r["tau_d"], r["tau"], CHIRP.f0, CHIRP.f1)
-    exact = _closed_form(fr.f, dt, 0.005, 0.5, 2.0)
-    k = fr.f < 80.0
+    exact = _closed_form(fr.frequency, dt, 0.005, 0.5, 2.0)
+    k = fr.frequency < 80.0
     assert np.max(np.abs(fr.magnitude_db[k] - 20 * np.log10(np.abs(exact[k])))) < 0.5
     f = np.geomspace(0.1, 100, 5000)
     db = 20 * np.log10(np.abs(_closed_form(f, dt, 0.005, 0.5, 2.0)))

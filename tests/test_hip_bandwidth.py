@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from exo_opt.actuators import LockedOutputPlant
-from exo_opt.control.bandwidth import Chirp, fit_second_order, frequency_response, simulate_second_order
+from exo_opt.control.bandwidth import Chirp, fit_second_order, simulate_second_order
+from exo_opt.signals.metrics import frequency_response
 from exo_opt.control.hip_bandwidth import SEED_BANDWIDTH, hip_chirp_study
 from exo_opt.control.hip_sim import HipPlant
 from exo_opt.errors import ProblemError
@@ -35,7 +36,7 @@ def test_frequency_response_and_bandwidth_of_a_known_second_order_system():
     u = ch(t)
     y = simulate_second_order(dt, u, 1.0, 2 * np.pi * fn, zeta)
     fr = frequency_response(dt, u, y, 0.5, 30.0)
-    r = fr.f / fn
+    r = fr.frequency / fn
     exact = 1 / np.sqrt((1 - r ** 2) ** 2 + (2 * zeta * r) ** 2)
     assert np.max(np.abs(fr.magnitude_db - 20 * np.log10(exact))) < 0.5
     a = 1 - 2 * zeta ** 2

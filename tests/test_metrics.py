@@ -66,7 +66,8 @@ def test_closed_loop_magnitude_and_bandwidth_of_a_known_second_order_system():
     assert np.median(np.abs(fr.magnitude[mid] / H[mid] - 1)) < 0.05
     bw = bandwidth_3db(fr.frequency, fr.magnitude)
     assert bw == pytest.approx(4.0, rel=0.08)  # ζ = 0.707: -3 dB at ω_n
-    assert np.isnan(bandwidth_3db([1, 2, 3], [1, 1, 1]))
+    assert np.isinf(bandwidth_3db([1, 2, 3], [1, 1, 1]))  # never drops within the band
+    assert bandwidth_3db([1, 2, 3], [1, 0.1, 0.1], reference_level=1.0) == pytest.approx(2 ** 0.15, rel=1e-9)  # log-f interpolation
 
 
 def test_bad_inputs():

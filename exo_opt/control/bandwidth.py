@@ -8,14 +8,10 @@ Excitation. A chirp torque setpoint of amplitude A [N·m] sweeping f0 → f1 [Hz
     linear (Agarwal eq. 16, τ_d = τ_A sin(2π(f0 + f1' t) t) with f1' = (f1 − f0)/(2T)):
         τ_d(t) = A sin(2π (f0 t + (f1 − f0) t²/(2T))),                     f(t) = f0 + (f1 − f0) t/T
 
-Frequency response. From the sampled setpoint u and the delivered torque y, the H1 estimate
-averaged over logarithmic frequency bins b,
-
-    H(f_b) = Σ_{f∈b} Y(f) U*(f) / Σ_{f∈b} |U(f)|²,
-
-is the best linear approximation of the (saturating, delayed) loop at the excitation
-amplitude. The bandwidth is the lowest frequency above which |H| stays below −3 dB (the
-crossing interpolated linearly in log f); "over f1" when it never drops.
+Frequency response and bandwidth. From the sampled setpoint u and the delivered torque y,
+:func:`exo_opt.signals.metrics.frequency_response` (H1 averaged over logarithmic frequency
+bins) and :func:`exo_opt.signals.metrics.bandwidth_3db` (the lowest frequency above which |H|
+stays below −3 dB; "over f1" when it never drops) — one implementation, in the signals layer.
 
 A second-order model G(s) = g ω_n² / (s² + 2ζω_n s + ω_n²) is identified from the same
 time series (least squares on the simulated response, :func:`fit_second_order`) and its
@@ -69,58 +65,6 @@ class Chirp:
         return self.amplitude * np.sin(self.phase(t))
 
 
-@dataclass
-class FrequencyResponse:
-    """Bin-centre frequencies f [Hz], complex H, magnitude [dB], phase [deg]."""
-
-    f: np.ndarray
-    H: np.ndarray
-
-    @property
-    def magnitude_db(self) -> np.ndarray:
-        return 20 * np.log10(np.abs(self.H))
-
-    @property
-    def phase_deg(self) -> np.ndarray:
-        return np.degrees(np.unwrap(np.angle(self.H)))
-
-    def bandwidth_hz(self, level_db: float = -3.0) -> float:
-        """Lowest frequency above which |H| stays below ``level_db`` [Hz]; inf if it never drops."""
-        db = self.magnitude_db
-        above = np.where(db >= level_db)[0]
-        if above.size == 0:
-            return float(self.f[0])
-        k = int(above[-1])
-        if k == len(db) - 1:
-            return float("inf")
-        # interpolate the crossing between bins k (above) and k + 1 (below), linear in log f
-        x0, x1 = np.log(self.f[k]), np.log(self.f[k + 1])
-        y0, y1 = db[k], db[k + 1]
-        return float(np.exp(x0 + (level_db - y0) * (x1 - x0) / (y1 - y0)))
-
-    def to_json(self) -> dict:
-        return {"f_hz": self.f.tolist(), "magnitude_db": self.magnitude_db.tolist(), "phase_deg": self.phase_deg.tolist()}
-
-
-def frequency_response(dt: float, u: np.ndarray, y: np.ndarray, f_lo: float, f_hi: float,
-                       bins_per_decade: int = 30) -> FrequencyResponse:
-    """H1 estimate of y/u (sampled every dt [s]) averaged over log bins in [f_lo, f_hi] [Hz]."""
-    u = np.asarray(u, float) - np.mean(u)
-    y = np.asarray(y, float) - np.mean(y)
-    U, Y = np.fft.rfft(u), np.fft.rfft(y)
-    f = np.fft.rfftfreq(len(u), dt)
-    nb = max(2, int(round(bins_per_decade * np.log10(f_hi / f_lo))))
-    edges = np.geomspace(f_lo, f_hi, nb + 1)
-    fc, H = [], []
-    for a, b in zip(edges[:-1], edges[1:]):
-        k = (f >= a) & (f < b)
-        if not k.any():
-            continue
-        fc.append(np.sqrt(a * b))
-        H.append(np.sum(Y[k] * np.conj(U[k])) / np.sum(np.abs(U[k]) ** 2))
-    return FrequencyResponse(np.array(fc), np.array(H))
-
-
 def simulate_second_order(dt: float, u: np.ndarray, gain: float, wn: float, zeta: float) -> np.ndarray:
     """Response of g ω_n²/(s² + 2ζω_n s + ω_n²) to u held over each sample (exact ZOH
     discretization, run as a difference equation)."""
@@ -162,9 +106,9 @@ def plot_bode(path, responses: dict, title: str, level_db: float = -3.0):
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     for label, fr in responses.items():
         bw = fr.bandwidth_hz(level_db)
-        lab = f"{label}: {bw:.3g} Hz" if np.isfinite(bw) else f"{label}: > {fr.f[-1]:.3g} Hz"
-        a1.semilogx(fr.f, fr.magnitude_db, label=lab)
-        a2.semilogx(fr.f, fr.phase_deg, label=label)
+        lab = f"{label}: {bw:.3g} Hz" if np.isfinite(bw) else f"{label}: > {fr.frequency[-1]:.3g} Hz"
+        a1.semilogx(fr.frequency, fr.magnitude_db, label=lab)
+        a2.semilogx(fr.frequency, fr.phase_deg, label=label)
     a1.axhline(level_db, color="k", lw=0.8, ls="--")
     a1.set_ylabel("magnitude [dB]")
     a2.set_ylabel("phase [deg]")

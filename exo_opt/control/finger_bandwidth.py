@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from exo_opt.control.bandwidth import Chirp, fit_second_order, frequency_response
+from exo_opt.control.bandwidth import Chirp, fit_second_order
+from exo_opt.signals.metrics import frequency_response
 from exo_opt.control.program import PythonStep, StepProgram
 
 #: Agarwal 2015 sec. 8.1.3: bandwidth "of over 2.5 Hz" [Hz] and the second-order fit [%]

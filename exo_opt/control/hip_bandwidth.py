@@ -17,7 +17,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from exo_opt.control.bandwidth import Chirp, frequency_response
+from exo_opt.control.bandwidth import Chirp
+from exo_opt.signals.metrics import frequency_response
 from exo_opt.control.hip_sim import HipPlant, HipSEASimulation
 
 #: De Groof sec. II-D: controlled bandwidth in locked output [Hz] by chirp amplitude [N·m]

@@ -5,8 +5,9 @@
 - closed-loop magnitude |G_CL(jω)| = |τ_m(jω)| / |τ_r(jω)| from the single-sided
   amplitude spectra (FFT) of measured and reference torque                  (eq. 16–17),
   optionally smoothed by a moving average over frequency (the seed's "filtered")
-- −3 dB bandwidth: the first frequency where |G_CL| falls below 10^(−3/20) times its
-  low-frequency level, interpolated between bins.
+- frequency response of a chirp experiment by log-binned H1 averaging (De Groof sec. II-D)
+- −3 dB bandwidth: the lowest frequency above which |G| stays below 10^(−3/20) times its
+  low-frequency level (or unit gain), interpolated in log f.
 
 Inputs are arrays in SI units; frequencies are in Hz.
 """
@@ -76,18 +77,45 @@ def amplitude_spectrum(x, sample_rate: float) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class FrequencyResponse:
-    """frequency [Hz], magnitude |G| [-] (smoothed if asked), raw magnitude, band used [Hz],
-    warnings about the data."""
+    """Frequency response estimate: bin frequencies [Hz], complex H (output/input) per bin,
+    the band it covers [Hz], and the magnitude |G| [-] used for the bandwidth (|H|, or |H|
+    smoothed over frequency when the estimator smooths), warnings about the data."""
 
     frequency: np.ndarray
-    magnitude: np.ndarray
-    raw_magnitude: np.ndarray
+    H: np.ndarray
     band: tuple[float, float]
+    magnitude: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+
+    def __post_init__(self):
+        self.frequency = np.asarray(self.frequency, dtype=float)
+        self.H = np.asarray(self.H, dtype=complex)
+        if self.magnitude is None:
+            self.magnitude = np.abs(self.H)
+
+    @property
+    def raw_magnitude(self) -> np.ndarray:
+        """|H| before any smoothing [-]."""
+        return np.abs(self.H)
 
     @property
     def magnitude_db(self) -> np.ndarray:
+        """20 log10 |G| [dB]."""
         return 20 * np.log10(self.magnitude)
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """Unwrapped phase of H [deg]."""
+        return np.degrees(np.unwrap(np.angle(self.H)))
+
+    def bandwidth_hz(self, level_db: float = -3.0, reference_level: float | None = 1.0) -> float:
+        """Bandwidth [Hz] by :func:`bandwidth_3db` (default: ``level_db`` below 0 dB, i.e. a
+        unit-gain reference)."""
+        return bandwidth_3db(self.frequency, self.magnitude, reference_level, level_db)
+
+    def to_json(self) -> dict:
+        return {"f_hz": self.frequency.tolist(), "magnitude_db": self.magnitude_db.tolist(),
+                "phase_deg": self.phase_deg.tolist()}
 
 
 def band_problems(duration: float, sample_rate: float, band: tuple[float, float],
@@ -119,8 +147,7 @@ def closed_loop_magnitude(measured, reference, sample_rate: float, band: tuple[f
     """
     y, r = _pair(measured, reference)
     duration = y.size / sample_rate
-    f, Y = amplitude_spectrum(y, sample_rate)
-    _, R = amplitude_spectrum(r, sample_rate)
+    f, R = amplitude_spectrum(r, sample_rate)
     if band is None:
         band = (f[1], f[-1] * 0.999)
     problems = band_problems(duration, sample_rate, band)
@@ -129,32 +156,65 @@ def closed_loop_magnitude(measured, reference, sample_rate: float, band: tuple[f
     keep = (f >= band[0]) & (f <= band[1]) & (R > min_reference * np.max(R[1:]))
     if np.count_nonzero(keep) < 3:
         raise DataError(f"the reference has no content in {band[0]:g}..{band[1]:g} Hz")
-    raw = Y[keep] / R[keep]
-    mag = raw
+    # the ratio of the two FFTs: its modulus is the ratio of the amplitude spectra (eq. 17)
+    H = np.fft.rfft(y)[keep] / np.fft.rfft(r)[keep]
+    mag = np.abs(H)
     if smooth_bins > 1:
         k = np.ones(smooth_bins) / smooth_bins
-        pad = np.pad(raw, (smooth_bins // 2, smooth_bins - 1 - smooth_bins // 2), mode="edge")
+        pad = np.pad(mag, (smooth_bins // 2, smooth_bins - 1 - smooth_bins // 2), mode="edge")
         mag = np.convolve(pad, k, mode="valid")
-    return FrequencyResponse(f[keep], mag, raw, (float(band[0]), float(band[1])))
+    return FrequencyResponse(f[keep], H, (float(band[0]), float(band[1])), mag)
 
 
-def bandwidth_3db(frequency, magnitude, reference_level: float | None = None) -> float:
-    """First frequency [Hz] where the magnitude falls below −3 dB of ``reference_level``
-    (default: the mean of the lowest 5 % of the band), linearly interpolated; nan if never."""
+def frequency_response(dt: float, u, y, f_lo: float, f_hi: float, bins_per_decade: int = 30) -> FrequencyResponse:
+    """H1 estimate of y/u (sampled every dt [s]) averaged over logarithmic bins b in
+    [f_lo, f_hi] [Hz] (chirp experiments, De Groof sec. II-D):
+
+        H(f_b) = Σ_{f∈b} Y(f) U*(f) / Σ_{f∈b} |U(f)|²,
+
+    the best linear approximation of a (saturating, delayed) loop at the excitation
+    amplitude; each bin is reported at its geometric centre."""
+    u = np.asarray(u, float) - np.mean(u)
+    y = np.asarray(y, float) - np.mean(y)
+    U, Y = np.fft.rfft(u), np.fft.rfft(y)
+    f = np.fft.rfftfreq(len(u), dt)
+    nb = max(2, int(round(bins_per_decade * np.log10(f_hi / f_lo))))
+    edges = np.geomspace(f_lo, f_hi, nb + 1)
+    fc, H = [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        k = (f >= a) & (f < b)
+        if not k.any():
+            continue
+        fc.append(np.sqrt(a * b))
+        H.append(np.sum(Y[k] * np.conj(U[k])) / np.sum(np.abs(U[k]) ** 2))
+    return FrequencyResponse(np.array(fc), np.array(H), (float(f_lo), float(f_hi)))
+
+
+def bandwidth_3db(frequency, magnitude, reference_level: float | None = None, level_db: float = -3.0) -> float:
+    """Bandwidth [Hz]: the lowest frequency above which the magnitude stays more than
+    |level_db| below ``reference_level`` (default: the mean of the lowest 5 % of the band;
+    1.0 for a unit-gain loop), i.e. the last crossing of
+
+        20 log10(|G(f)| / reference_level) = level_db,
+
+    interpolated linearly in log f between the bins around it. inf when the magnitude is
+    still above the level at the top of the band; the first frequency when it is below
+    everywhere."""
     f = np.asarray(frequency, dtype=float)
     m = np.asarray(magnitude, dtype=float)
     if reference_level is None:
         k = max(1, int(0.05 * f.size))
         reference_level = float(np.mean(m[:k]))
-    thr = reference_level * 10 ** (-3 / 20)
-    below = np.flatnonzero(m < thr)
-    if below.size == 0:
-        return float("nan")
-    i = int(below[0])
-    if i == 0:
+    db = 20 * np.log10(m / reference_level)
+    above = np.flatnonzero(db >= level_db)
+    if above.size == 0:
         return float(f[0])
-    # interpolate between bin i−1 (above) and i (below)
-    return float(f[i - 1] + (thr - m[i - 1]) * (f[i] - f[i - 1]) / (m[i] - m[i - 1]))
+    k = int(above[-1])
+    if k == len(db) - 1:
+        return float("inf")
+    x0, x1 = np.log(f[k]), np.log(f[k + 1])
+    y0, y1 = db[k], db[k + 1]
+    return float(np.exp(x0 + (level_db - y0) * (x1 - x0) / (y1 - y0)))
 
 
 @dataclass

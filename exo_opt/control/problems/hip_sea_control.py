@@ -145,7 +145,7 @@ class HipSEAControl:
             lines.append(f"    {a:>4g} N m: {v:.3g} Hz  (motor at its limit {100 * study['saturated_fraction'][a]:.0f} % "
                          f"of the time){seed}")
         lines.append(f"    without the motor limit: {study['bandwidth_hz_without_saturation']:.3g} Hz at any amplitude")
-        series["bode"] = {f"f_{a:g}": fr.f for a, fr in study["responses"].items()}
+        series["bode"] = {f"f_{a:g}": fr.frequency for a, fr in study["responses"].items()}
         series["bode"].update({f"mag_db_{a:g}": fr.magnitude_db for a, fr in study["responses"].items()})
         series["bode"].update({f"phase_deg_{a:g}": fr.phase_deg for a, fr in study["responses"].items()})
 
