@@ -90,7 +90,8 @@ def run_population(args, problem, req: dict) -> int:
     res = problem.run_population(args.population, args.seed, executor, verify=args.verify)
     res.write(out)
     print(res.summary())
-    print(f"  wrote {out / 'result.json'} and {len(res.figures)} figure(s)")
+    figures = res.written if hasattr(res, "written") else res.figures
+    print(f"  wrote {out / 'result.json'} and {len(figures)} figure(s)")
     if res.status != "optimal":
         raise DesignInfeasible(f"robust design {res.status} ({res.robust.ipopt_status})")
     return 0
@@ -103,11 +104,11 @@ def run(args) -> int:
 
     problem = load_problem(args.problem, command="design")
     req = parse_assignments(args.require, "--require")
-    if getattr(problem, "kind", "") == "exofing_population_design":
+    if hasattr(problem, "run_population"):
         return run_population(args, problem, req)
     if args.population is not None or args.verify is not None:
         raise ExoOptError("--population / --verify apply to population problems "
-                          "(kind exofing_population_design)")
+                          "(kinds exofing_population_design, finger_population_spring_sizing)")
     if args.sweep:
         return run_sweep(args, problem, req)
     if args.dask or args.workers:

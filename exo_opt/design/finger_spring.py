@@ -153,13 +153,41 @@ class FingerSpringSizing(BuildsNLP):
             raise ProblemError(f"{system.path}: needs 2 actuated joints and MCP/PIP limb joints")
         self.limb = system.roles["limb"]
         self._demand = None
+        self._kin = None
         self.nlp: DesignNLP | None = None
 
     # ------------------------------------------------------------ torque demand
-    def torque_demand(self) -> TorqueDemand:
-        """Sample the task and push it through the coupled finger–exoskeleton model."""
-        if self._demand is not None:
+    def _kinematics(self):
+        """Closed-chain map (limb angles → exo coordinates), closure solver and statics,
+        built once; they read the system's current parameters at every evaluation."""
+        if self._kin is None:
+            sysm = self.system
+            chain = ClosedChain(sysm, outputs=sysm.roles["independent"], inputs=self.limb, independent=self.limb)
+            solver = ClosureSolver(sysm)
+            self._kin = (chain, solver, Statics(sysm, solver))
+        return self._kin
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_kin"] = None
+        state["_nlp"] = None
+        return state
+
+    def torque_demand(self, p: np.ndarray | None = None) -> TorqueDemand:
+        """Sample the task and push it through the coupled finger–exoskeleton model, at the
+        model's parameters or at ``p`` (a wearer's geometry [m]; the model is restored after)."""
+        if p is None:
+            if self._demand is None:
+                self._demand = self._torque_demand()
             return self._demand
+        saved = self.system.p.copy()
+        try:
+            self.system.set_parameters(np.asarray(p, dtype=float))
+            return self._torque_demand()
+        finally:
+            self.system.set_parameters(saved)
+
+    def _torque_demand(self) -> TorqueDemand:
         sysm, tk = self.system, self.task
         T = 1.0 / tk.frequency
         t = np.arange(tk.samples) * T / tk.samples
@@ -168,7 +196,8 @@ class FingerSpringSizing(BuildsNLP):
         pip = tk.motion_mean["pip"] - tk.motion_amplitude["pip"] * np.cos(ph)
         theta = np.column_stack([mcp, pip, tk.dip_ratio * pip])[:, : len(self.limb)]
         exo_ind = sysm.roles["independent"]
-        chain = ClosedChain(sysm, outputs=exo_ind, inputs=self.limb, independent=self.limb)
+        chain, solver, statics = self._kinematics()
+        chain.reset()
         Q, Qexo, Jinv, ok = chain.evaluate_many(theta, on_error="mark")
         if not ok.all():
             bad = np.flatnonzero(~ok)[0]
@@ -179,8 +208,6 @@ class FingerSpringSizing(BuildsNLP):
             if bad:
                 raise ProblemError(f"task posture {np.degrees(theta[k]).round(1).tolist()} deg puts {bad[0][0]} = "
                                    f"{bad[0][1]:.3g} outside [{bad[0][2]:.3g}, {bad[0][3]:.3g}]; reduce the motion amplitude")
-        solver = ClosureSolver(sysm)
-        statics = Statics(sysm, solver)
         dtheta = _spectral_derivative(theta, T)
         qd_exo = np.einsum("nij,nj->ni", Jinv, dtheta)
         qdd_exo = _spectral_derivative(qd_exo, T)
@@ -202,15 +229,29 @@ class FingerSpringSizing(BuildsNLP):
             M = pin.crba(sysm.model, data, q)
             M_red = Tm.T @ (0.5 * (M + M.T)) @ Tm
             tau_dyn[k] = (M_red @ qdd_exo[k])[i_act] + B * qd_exo[k, i_act]
-        self._demand = TorqueDemand(t, theta, Q, tau_f, tau_static + tau_dyn, tau_static, tau_dyn)
-        return self._demand
+        return TorqueDemand(t, theta, Q, tau_f, tau_static + tau_dyn, tau_static, tau_dyn)
 
     # --------------------------------------------------------------------- NLP
     def build(self) -> DesignNLP:
         """The sizing NLP (inspect with ``print(problem.build())``)."""
         dem = self.torque_demand()
+        self.nlp = self.sizing_nlp(self.name, [float(v) for v in dem.peak],
+                                   [np.abs(dem.tau_exo[:, i]) for i in range(len(JOINTS))],
+                                   [f"t={tt:.3f}s" for tt in dem.t]).build()
+        return self.nlp
+
+    def sizing_nlp(self, name: str, peaks=None, samples=None, labels=None) -> DesignNLP:
+        """The sizing NLP (unbuilt) for peak exo-joint torques ``peaks`` [N·m] per joint and
+        the task's |τ_j(t_i)| ``samples``. ``peaks=None``: the peaks are requirements
+        ``peak_MCP``, ``peak_PIP`` [N·m] (default: this model's), so one built NLP serves any
+        wearer (the range constraint is then taken at the peak, where it binds)."""
         sea = self.sea
-        nlp = DesignNLP(self.name, self.settings)
+        nlp = DesignNLP(name, self.settings)
+        if peaks is None:
+            nominal = self.torque_demand().peak
+            peaks = [nlp.requirement(f"peak_{j}", float(nominal[i]), "N·m", f"wearer's peak exo {j} torque")
+                     for i, j in enumerate(JOINTS)]
+            samples, labels = peaks, None
         scale = nlp.requirement("torque_scale", 1.0, "", "multiplier on the task torque demand")
         phi_min = nlp.requirement("phi_min", sea.phi_min, "rad", "motor angle at peak torque, lower bound (resolution)")
         phi_max = nlp.requirement("phi_max", sea.phi_max, "rad", "motor angle bound (bidirectional control)")
@@ -218,20 +259,16 @@ class FingerSpringSizing(BuildsNLP):
         obj = 0
         for i, j in enumerate(JOINTS):
             k = nlp.variable(f"k_{j}", *sea.k_bounds, initial=2000.0, unit="N/m", scale=1e3)
-            peak = float(dem.peak[i])
-            samples = np.abs(dem.tau_exo[:, i])
             act = sea.actuator(k)
-            phi_peak = act.deflection_motor_angle(scale * peak)
-            nlp.subject_to(f"range_{j}", act.deflection_motor_angle(scale * samples) - phi_max,
-                           f"|φ_τ| ≤ φ_max over the task ({j})", "rad",
-                           labels=[f"t={tt:.3f}s" for tt in dem.t])
+            phi_peak = act.deflection_motor_angle(scale * peaks[i])
+            nlp.subject_to(f"range_{j}", act.deflection_motor_angle(scale * samples[i]) - phi_max,
+                           f"|φ_τ| ≤ φ_max over the task ({j})", "rad", labels=labels)
             nlp.subject_to(f"resolution_{j}", phi_min - phi_peak, f"φ_τ(peak) ≥ φ_min ({j})", "rad")
-            nlp.subject_to(f"deflection_{j}", 1e3 * (act.spring_compression(scale * peak) - d_max),
+            nlp.subject_to(f"deflection_{j}", 1e3 * (act.spring_compression(scale * peaks[i]) - d_max),
                            f"spring deflection at peak ≤ max_deflection ({j})", "mm")
             obj = obj + (phi_peak / phi_max) ** 2
         nlp.minimize(obj, "Σ (peak motor angle / φ_max)² (smaller = higher SEA bandwidth)", "")
-        self.nlp = nlp.build()
-        return self.nlp
+        return nlp
 
     def __str__(self) -> str:
         return str(self.nlp or self.build())

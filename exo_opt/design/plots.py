@@ -239,38 +239,45 @@ def sweep_figures(result, out_dir: Path, max_panels: int = 4) -> list[Path]:
 def population_coverage_figure(result, out_dir: Path) -> Path:
     """Coverage of the fresh wearers (finger lengths in mm) by the single-hand and the robust
     design: served wearers green, others red by reason; scenario wearers and the active ones
-    marked on the robust panel."""
+    marked on the robust panel. With one finger length the vertical axis is the result's
+    ``coverage_axis()`` (label, value per fresh wearer, value per scenario wearer) when it has one."""
     fresh = result.fresh
     names = fresh.names
-    X, Y = fresh.lengths[:, 0] * 1e3, fresh.lengths[:, 1] * 1e3 if len(names) > 1 else np.zeros(len(fresh))
+    sc = result.scenarios
+    X = fresh.lengths[:, 0] * 1e3
+    if len(names) > 1:
+        ylabel, Y, Ys = f"{names[1]} [mm]", fresh.lengths[:, 1] * 1e3, sc.lengths[:, 1] * 1e3
+    elif hasattr(result, "coverage_axis"):
+        ylabel, Y, Ys = result.coverage_axis()
+    else:
+        ylabel, Y, Ys = "", np.zeros(len(fresh)), np.zeros(len(sc))
     fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.6), sharex=True, sharey=True)
     panels = (("single-hand design", result.nominal_records, result.nominal_served_fraction),
               (f"robust design ({result.problem.robust.formulation})", result.robust_records, result.served_fraction))
-    colors = {"torque": "#e08030", "infeasible": "#c02020", "not_converged": "#802080"}
+    labels = getattr(result, "reason_labels", None) or {
+        "torque": "peak torque > torque_max", "infeasible": "ROM / σ_min / closure infeasible",
+        "not_converged": "not converged"}
+    palette = ("#e08030", "#c02020", "#802080", "#2060c0", "#806020")
     for ax, (title, recs, frac) in zip(axes, panels):
         if recs:
             served = np.array([r["served"] for r in recs])
             ax.scatter(X[served], Y[served], s=6, color="#3a9a3a", label="served")
-            for reason, c in colors.items():
+            for (reason, lab), c in zip(labels.items(), palette):
                 m = np.array([r["reason"] == reason for r in recs])
                 if m.any():
-                    lab = {"torque": "peak torque > torque_max", "infeasible": "ROM / σ_min / closure infeasible",
-                           "not_converged": "not converged"}[reason]
                     ax.scatter(X[m], Y[m], s=10, color=c, marker="x", label=lab)
             ax.set_title(f"{title}: {100 * frac:.1f} % of {len(recs)} served")
         else:
             ax.set_title(f"{title}: not verified (solve failed)")
         ax.set_xlabel(f"{names[0]} [mm]")
         ax.grid(alpha=0.3)
-    sc = result.scenarios
-    axes[1].scatter(sc.lengths[:, 0] * 1e3, sc.lengths[:, 1] * 1e3 if len(names) > 1 else np.zeros(len(sc)),
-                    s=14, facecolors="none", edgecolors="k", lw=0.6, label="scenario wearers")
+    axes[1].scatter(sc.lengths[:, 0] * 1e3, Ys, s=14, facecolors="none", edgecolors="k", lw=0.6,
+                    label="scenario wearers")
     act = result.active_wearers()
     if act:
-        axes[1].scatter([a["lengths"][names[0]] * 1e3 for a in act],
-                        [a["lengths"][names[1]] * 1e3 if len(names) > 1 else 0.0 for a in act],
+        axes[1].scatter([a["lengths"][names[0]] * 1e3 for a in act], [Ys[a["index"]] for a in act],
                         s=60, marker="*", color="k", label="active wearers")
-    axes[0].set_ylabel(f"{names[1] if len(names) > 1 else ''} [mm]")
+    axes[0].set_ylabel(ylabel)
     for ax in axes:
         ax.legend(fontsize=7, loc="upper left")
     return _save(fig, Path(out_dir) / "population_coverage.png")

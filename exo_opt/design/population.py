@@ -83,6 +83,52 @@ class RobustSettings:
             raise ProblemError(f"verify must be >= 1 wearer; got {self.verify}")
 
 
+def check_population_in_model(system, population: PopulationModel, name: str) -> None:
+    """Refuse a population whose box (:meth:`PopulationModel.corners`) leaves the model's
+    admissible lengths [m] of any wearer parameter (ProblemError naming it, in mm)."""
+    corners = population.corners()
+    for n in population.names:
+        lo, hi = system.p_lower[system.parameter_index(n)], system.p_upper[system.parameter_index(n)]
+        v = corners.lengths[:, population.names.index(n)]
+        if v.min() < lo - 1e-12 or v.max() > hi + 1e-12:
+            raise ProblemError(f"{name}: population {n} spans {v.min() * 1e3:.1f}–{v.max() * 1e3:.1f} mm, "
+                               f"outside the model's {lo * 1e3:.1f}–{hi * 1e3:.1f} mm")
+
+
+def scenario_wearers(population: PopulationModel, robust: RobustSettings, n_decisions: int, n: int | None,
+                     seed: int, measured: Population | None = None) -> tuple[Population, dict]:
+    """The scenario wearers of a robust formulation and how their number was chosen.
+
+    Measured hands when given; for ``worst_case`` without ``n`` the box vertices and centre;
+    otherwise ``n`` (default: :func:`scenario_count` of fraction, confidence and
+    ``n_decisions``) random wearers from the stream ``[seed, 0]`` (verification uses
+    ``[seed, 1]``). ``info`` carries the count required and the confidence the scenarios imply.
+    """
+    from scipy.stats import binom
+
+    rs = robust
+    info = {"formulation": rs.formulation, "fraction": rs.fraction, "confidence": rs.confidence}
+    d = int(n_decisions)
+    required = scenario_count(rs.fraction, rs.confidence, d)
+    info["scenario_count_required"] = required
+    info["decision_variables"] = d
+    if measured is not None:
+        pop = measured
+        info["source"] = "measured hands (CSV)"
+    elif rs.formulation == "worst_case" and n is None:
+        pop = population.corners()
+        info["source"] = "vertices of the population box and its centre"
+    else:
+        N = required if n is None else int(n)
+        if N < 1:
+            raise ProblemError(f"--population must be >= 1 wearer; got {N}")
+        pop = population.sample(N, seed=[seed, 0])
+        info["source"] = f"random wearers, seed [{seed}, 0]"
+    info["scenarios"] = len(pop)
+    info["implied_confidence"] = float(1.0 - binom.cdf(d - 1, len(pop), 1.0 - rs.fraction))
+    return pop, info
+
+
 @dataclass
 class RobustSolution:
     """Outcome of one robust solve: status, design {name: m}, objective [N·m], per-wearer
@@ -151,13 +197,7 @@ class ExoFingPopulationDesign(ExoFingLinkDesign):
         self.robust = robust or RobustSettings()
         self.source = source
         self.measured = measured
-        for n in population.names:
-            lo, hi = system.p_lower[system.parameter_index(n)], system.p_upper[system.parameter_index(n)]
-            corners = population.corners()
-            v = corners.lengths[:, population.names.index(n)]
-            if v.min() < lo - 1e-12 or v.max() > hi + 1e-12:
-                raise ProblemError(f"{name}: population {n} spans {v.min() * 1e3:.1f}–{v.max() * 1e3:.1f} mm, "
-                                   f"outside the model's {lo * 1e3:.1f}–{hi * 1e3:.1f} mm")
+        check_population_in_model(system, population, name)
         self._block: DesignNLP | None = None
 
     def __getstate__(self):
@@ -382,29 +422,7 @@ class ExoFingPopulationDesign(ExoFingLinkDesign):
     # ------------------------------------------------------------ population run
     def scenarios(self, n: int | None, seed: int) -> tuple[Population, dict]:
         """The scenario wearers of the configured formulation and how their number was chosen."""
-        rs = self.robust
-        info = {"formulation": rs.formulation, "fraction": rs.fraction, "confidence": rs.confidence}
-        d = len(self.design) + 1
-        required = scenario_count(rs.fraction, rs.confidence, d)
-        info["scenario_count_required"] = required
-        info["decision_variables"] = d
-        if self.measured is not None:
-            pop = self.measured
-            info["source"] = "measured hands (CSV)"
-        elif rs.formulation == "worst_case" and n is None:
-            pop = self.population.corners()
-            info["source"] = "vertices of the population box and its centre"
-        else:
-            N = required if n is None else int(n)
-            if N < 1:
-                raise ProblemError(f"--population must be >= 1 wearer; got {N}")
-            pop = self.population.sample(N, seed=[seed, 0])
-            info["source"] = f"random wearers, seed [{seed}, 0]"
-        from scipy.stats import binom
-
-        info["scenarios"] = len(pop)
-        info["implied_confidence"] = float(1.0 - binom.cdf(d - 1, len(pop), 1.0 - rs.fraction))
-        return pop, info
+        return scenario_wearers(self.population, self.robust, len(self.design) + 1, n, seed, self.measured)
 
     def _map(self, executor: Executor | None, fn, items, desc: str):
         if executor is None or self.source is None:

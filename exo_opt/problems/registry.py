@@ -42,6 +42,7 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("exofing_link_design", "exo_opt.design.problems.exofing_link_design", ("design",)),
     Kind("finger_link_design", "exo_opt.design.problems.finger_link_design", ("design",)),
     Kind("exofing_population_design", "exo_opt.design.problems.exofing_population_design", ("design",)),
+    Kind("finger_population_spring_sizing", "exo_opt.design.problems.finger_population_spring_sizing", ("design",)),
     Kind("finger_control", "exo_opt.control.problems.finger_control", ("closed-loop", "codegen")),
     Kind("hip_sea_control", "exo_opt.control.problems.hip_sea_control", ("closed-loop", "codegen")),
     Kind("cable_tension", "exo_opt.control.problems.cable_tension", ("closed-loop", "codegen")),

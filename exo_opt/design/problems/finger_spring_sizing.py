@@ -22,9 +22,18 @@ from exo_opt.design.problems.readers import checked_model, number, path, table
 JOINTS = ("mcp", "pip")
 
 
+KEYS = {"kind", "name", "model", "catalogue", "passive_torque", "task", "sea"}
+
+
 def load(file: Path, tab: dict) -> FingerSpringSizing:
+    system = checked_model(file, tab, KEYS)
+    task, sea, catalogue, passive = sizing_tables(file, tab)
+    return FingerSpringSizing(system, task, sea, catalogue, passive, name=tab.get("name", file.stem))
+
+
+def sizing_tables(file: Path, tab: dict) -> tuple[FingerTask, SEAGeometry, SpringCatalogue, dict]:
+    """``[task]``, ``[sea]``, ``catalogue`` and ``passive_torque`` of a finger spring-sizing file."""
     where = str(file)
-    system = checked_model(file, tab, {"kind", "name", "model", "catalogue", "passive_torque", "task", "sea"})
     t = table(tab, "task", {"frequency", "samples", "dip_ratio", "damping", "motion", "torque"}, where)
     task = FingerTask()
     task.frequency = number(t, "frequency", task.frequency, where, positive=True)
@@ -57,4 +66,4 @@ def load(file: Path, tab: dict) -> FingerSpringSizing:
         sea.k_bounds = (float(kb[0]), float(kb[1]))
     catalogue = SpringCatalogue.load(path(file, tab, "catalogue"))
     passive = finger_passive_torques(path(file, tab, "passive_torque"))
-    return FingerSpringSizing(system, task, sea, catalogue, passive, name=tab.get("name", file.stem))
+    return task, sea, catalogue, passive
