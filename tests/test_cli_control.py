@@ -48,14 +48,16 @@ def test_closed_loop_cli_hip_and_cable(tmp_path):
                                               (r"^duration = 5.0", "duration = 1.5"), (r"^push_until = 3.0", "push_until = 0.5")])
     code, out, err = run_cli("closed-loop", p, "--out", tmp_path / "hip", "--no-progress")
     assert code == 0, err
-    rep = json.loads((tmp_path / "hip" / "closed_loop.json").read_text())
+    rep = json.loads((tmp_path / "hip" / "result.json").read_text())
     assert rep["locked_output_spectral_radius"] < 1.0
     assert rep["step_response"]["rate_limit+lowpass"]["15.0"]["overshoot_percent"] < 10.0
+    assert rep["status"] == "ok" and rep["units"]["overshoot_percent"] == "%" and rep["units"]["rise_time_s"] == "s"
+    assert str(tmp_path / "hip" / "result.json") == rep["files"][-1]
     assert "seed 91.6" in out
     p = problem(tmp_path, "cable_tension", out="c.toml")
     code, out, err = run_cli("closed-loop", p, "--out", tmp_path / "cable", "--duration", "0.4", "--no-progress")
     assert code == 0, err
-    rep = json.loads((tmp_path / "cable" / "closed_loop.json").read_text())
+    rep = json.loads((tmp_path / "cable" / "result.json").read_text())
     assert rep["max_residual_solved_Nm"] < 1e-4 and rep["status_counts"]["1"] > 0
 
 
@@ -63,7 +65,7 @@ def test_closed_loop_cli_finger(tmp_path):
     p = problem(tmp_path, "finger_control")
     code, out, err = run_cli("closed-loop", p, "--out", tmp_path / "f", "--duration", "0.3", "--no-progress")
     assert code == 0, err
-    rep = json.loads((tmp_path / "f" / "closed_loop.json").read_text())
+    rep = json.loads((tmp_path / "f" / "result.json").read_text())
     assert set(rep["runs"]) == {"nominal", "ideal motor servo", "no exoskeleton damping", "feed-forward only",
                                 "shipped passive coefficients"}
     assert "seed: mcp 1.6 %" in out and (tmp_path / "f" / "tracking.png").exists()
@@ -106,7 +108,7 @@ def test_bad_problem_files(tmp_path, name, edits, message):
     code, out, err = run_cli(cmd, p, "--out", tmp_path / "o", "--no-progress")
     assert code == 2 and message in err, err
     assert len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "o" / "closed_loop.json").exists() and not (tmp_path / "o" / "torque_map.json").exists()
+    assert not (tmp_path / "o" / "result.json").exists() and not (tmp_path / "o" / "torque_map.json").exists()
 
 
 def test_wrong_kind_and_missing_file(tmp_path):

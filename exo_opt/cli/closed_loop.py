@@ -1,9 +1,11 @@
 """``exo-opt closed-loop PROBLEM.toml --out DIR`` — controllers in closed-loop simulation.
 
 Problem kinds ``finger_control`` (finger- or exoskeleton-joint torque control with the coupled
-finger–exoskeleton dynamics), ``hip_sea_control`` (hip SEA step responses and pendulum load)
-and ``cable_tension`` (tension distribution along a trajectory). Writes DIR/closed_loop.json,
-time-series CSV files and figures; prints the figures of merit next to the seed's.
+finger–exoskeleton dynamics), ``hip_sea_control`` (hip SEA step responses and pendulum load),
+``cable_tension`` (tension distribution along a trajectory) and ``hip_gait_assistance``
+(gait-phase-synchronized hip assistance). Writes time-series CSV files, figures and, last,
+DIR/result.json (``status``, the figures of merit, a ``units`` map, the files written); prints
+the figures of merit next to the seed's.
 """
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""Closed-loop study results: JSON, CSV of the time series and figures (``exo-opt closed-loop``)."""
+"""Closed-loop study results (``exo-opt closed-loop``): ``DIR/result.json`` (``status``, the
+study's figures of merit in SI units, a ``units`` map, the files written), CSV of the time
+series and figures."""
 
 from __future__ import annotations
 
@@ -43,27 +45,58 @@ def write_series(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
     return Path(path)
 
 
+#: unit tokens in report keys (``peak_torque_Nm``, ``bandwidth_hz_min``, ``rise_time_s``)
+UNIT_TOKENS = {"Nm": "N·m", "N": "N", "W": "W", "hz": "Hz", "s": "s", "rad": "rad", "deg": "deg", "m": "m",
+               "mm": "mm", "percent": "%", "fraction": "share (0-1)"}
+
+
+def units_of(report: dict, explicit: dict | None = None) -> dict:
+    """Units map {key: unit} of a report: every key (at any depth) with a unit token after its
+    first word (:data:`UNIT_TOKENS`), then ``explicit`` entries for keys that carry none."""
+    out: dict[str, str] = {}
+
+    def walk(d):
+        if isinstance(d, dict):
+            for k, v in d.items():
+                words = str(k).split("_")
+                for w in reversed(words[1:]):
+                    if w in UNIT_TOKENS:
+                        out.setdefault(str(k), UNIT_TOKENS[w])
+                        break
+                walk(v)
+        elif isinstance(d, (list, tuple)):
+            for v in d:
+                walk(v)
+
+    walk(report)
+    out.update(explicit or {})
+    return dict(sorted(out.items()))
+
+
 class ClosedLoopResult:
     """A closed-loop study: ``report`` (JSON-able dict), ``series`` (name -> columns for the
-    CSV), ``figures`` (callables writing PNGs into a folder), ``lines`` for the terminal."""
+    CSV), ``figures`` (callables writing PNGs into a folder), ``lines`` for the terminal;
+    ``units``: units of report keys that carry no unit token (:func:`units_of` adds the rest)."""
 
     status = "ok"
 
-    def __init__(self, report: dict, series: dict, figures: list, lines: list[str]):
+    def __init__(self, report: dict, series: dict, figures: list, lines: list[str], units: dict | None = None):
         self.report, self.series, self.figures, self.lines = report, series, figures, lines
+        self.units = dict(units or {})
         self.files: list[str] = []
 
     def to_json(self) -> dict:
-        return {"status": self.status, **self.report, "files": self.files}
+        return {"status": self.status, **self.report, "units": units_of(self.report, self.units), "files": self.files}
 
     def write(self, out_dir: str | Path) -> None:
+        """Time series (CSV) and figures first, then ``result.json`` (atomic, last)."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         files = [write_series(out / f"{name}.csv", cols) for name, cols in self.series.items()]
         for fig in self.figures:
             files.append(fig(out))
-        self.files = [str(f) for f in files] + [str(out / "closed_loop.json")]
-        write_json(out / "closed_loop.json", self.to_json())
+        self.files = [str(f) for f in files] + [str(out / "result.json")]
+        write_json(out / "result.json", self.to_json())
 
     def summary(self) -> str:
         return "\n".join(self.lines)
