@@ -31,7 +31,10 @@ from exo_opt.human.gait_recording import PHASES, GaitRecording
 
 #: De Groof sec. III: transparent mode, 4 km/h, five strides: rms / peak torque error [N·m]
 SEED_TRANSPARENT = {"rms_Nm": (0.53, 0.57), "peak_Nm": (2.1, 2.8)}
+#: De Groof sec. II-G: stance extension torque reached in normal walking (4 km/h, 1.2 s strides)
+#: and in simulated crouch gait (2 km/h; the participant reported lifting at 16 N·m, Fig. 16)
 SEED_ASSISTANCE_NM = 35.0
+SEED_CROUCH_ASSISTANCE_NM = 16.0
 
 
 @dataclass

@@ -6,7 +6,8 @@ Problem file keys (SI units; angles in rad, torques in N·m)::
 
     kind = "hip_gait_assistance"
     name = "gait_events"            # C identifier of the generated detector
-    [recording]   stride_time, strides, stride_cv, change_at, stride_time_after, gyro_noise, dt, seed
+    [recording]   stride_time, strides, stride_cv, change_at, stride_time_after, gyro_noise, dt, seed,
+                  knee_offset, hip_offset (crouch gait, exo_opt.human.gait_recording)
     [detector]    any field of exo_opt.control.gait_events.PARAMS
     [controller]  any field of exo_opt.control.hip_sea.PARAMS (the SEA controller)
     [plant]       gain, stiffness, damping, inertia, delay, motor_torque_max, quantize
@@ -24,7 +25,8 @@ import numpy as np
 from exo_opt.actuators import LockedOutputPlant
 from exo_opt.control.gait_events import PARAMS as GED_PARAMS
 from exo_opt.control.gait_events import gait_event_program
-from exo_opt.control.hip_gait import SEED_ASSISTANCE_NM, SEED_TRANSPARENT, AssistanceScheme, evaluate, simulate
+from exo_opt.control.hip_gait import (SEED_ASSISTANCE_NM, SEED_CROUCH_ASSISTANCE_NM, SEED_TRANSPARENT,
+                                      AssistanceScheme, evaluate, simulate)
 from exo_opt.control.hip_sea import PARAMS as SEA_PARAMS
 from exo_opt.control.hip_sim import HipPlant
 from exo_opt.control.report import ClosedLoopResult, plot_panels
@@ -34,7 +36,8 @@ from exo_opt.config import check_keys, number
 from exo_opt.problems import RunOptions
 
 KEYS = {"kind", "name", "recording", "detector", "controller", "plant", "schemes", "skip"}
-REC_KEYS = {"stride_time", "strides", "stride_cv", "change_at", "stride_time_after", "gyro_noise", "dt", "seed"}
+REC_KEYS = {"stride_time", "strides", "stride_cv", "change_at", "stride_time_after", "gyro_noise", "dt", "seed",
+            "knee_offset", "hip_offset"}
 PLANT_KEYS = {"gain", "stiffness", "damping", "inertia", "delay", "motor_torque_max", "quantize"}
 SCHEME_KEYS = {"name", "torque", "phases", "controller"}
 
@@ -62,13 +65,19 @@ class HipGaitAssistance:
 
     def run(self, options: RunOptions | None = None) -> ClosedLoopResult:
         rec = synthesize(self.recording)
+        spec = self.recording
+        source = ("hip: Winter 2009 reconstruction (exo_opt/human/data); knee: Winter 2009 landmarks "
+                  "(exo_opt.human.gait_recording); phases: Perry & Burnfield 2010")
+        if spec.crouch:
+            source += (f"; crouch: knee minimum raised by {np.degrees(spec.knee_offset):.3g} deg at the same peak, "
+                       f"hip flexed by {np.degrees(spec.hip_offset):.3g} deg (exo_opt.human.gait_recording)")
         report = {"kind": "hip_gait_assistance", "recording": {
             "duration_s": float(rec.t[-1]), "strides": len(rec.stride_times),
-            "stride_times_s": rec.stride_times.tolist(),
-            "source": "hip: Winter 2009 reconstruction (exo_opt/human/data); knee: Winter 2009 landmarks "
-                      "(exo_opt.human.gait_recording); phases: Perry & Burnfield 2010"},
-            "seed_transparent": SEED_TRANSPARENT, "seed_assistance_Nm": SEED_ASSISTANCE_NM, "schemes": {}}
-        lines = [f"hip gait assistance: {len(rec.stride_times)} strides, stride time "
+            "stride_times_s": rec.stride_times.tolist(), "gait": "crouch" if spec.crouch else "normal",
+            "knee_offset_rad": spec.knee_offset, "hip_offset_rad": spec.hip_offset, "source": source},
+            "seed_transparent": SEED_TRANSPARENT,
+            "seed_assistance_Nm": SEED_CROUCH_ASSISTANCE_NM if spec.crouch else SEED_ASSISTANCE_NM, "schemes": {}}
+        lines = [f"hip gait assistance{' (crouch gait)' if spec.crouch else ''}: {len(rec.stride_times)} strides, stride time "
                  f"{self.recording.stride_time:g} s" + (f" -> {self.recording.stride_time_after:g} s from stride "
                                                         f"{self.recording.change_at}" if self.recording.change_at
                                                         is not None else "")
@@ -117,7 +126,8 @@ class HipGaitAssistance:
             return plot_panels(out / "gait_assistance.png", rec.t[k], panels,
                                "hip gait-phase-synchronized assistance (cf. De Groof Figs. 14-15)")
 
-        return ClosedLoopResult(report, series, [fig], lines)
+        units = {"phase_error_rms": "% of the stride", "phase_agreement": "share of samples (0-1)"}
+        return ClosedLoopResult(report, series, [fig], lines, units)
 
 
 def load(path: Path, table: dict) -> HipGaitAssistance:
@@ -131,7 +141,9 @@ def load(path: Path, table: dict) -> HipGaitAssistance:
         number(rt, "stride_cv", where, d.stride_cv),
         None if rt.get("change_at", d.change_at) in (None, -1) else int(rt.get("change_at", d.change_at)),
         number(rt, "stride_time_after", where, d.stride_time_after), number(rt, "gyro_noise", where, d.gyro_noise),
-        number(rt, "dt", where, d.dt), int(rt.get("seed", d.seed)))
+        number(rt, "dt", where, d.dt), int(rt.get("seed", d.seed)),
+        knee_offset=number(rt, "knee_offset", where, d.knee_offset),
+        hip_offset=number(rt, "hip_offset", where, d.hip_offset))
     rec.validate()
     det = table.get("detector", {})
     check_keys(det, {f.name for f in GED_PARAMS}, f"{where}: [detector]")

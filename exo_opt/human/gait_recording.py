@@ -18,6 +18,19 @@ variability σ, fixed seed), and from stride ``change_at`` on the nominal time b
 ``stride_time_after`` (a speed change mid-run; joint-angle amplitudes are kept, only the
 timing scales). The gyroscope adds white noise of σ_ω [rad/s].
 
+Crouch gait (a documented transformation of the normal curves, not subject data). Crouch
+gait in cerebral palsy walks with excessive knee and hip flexion throughout stance (Rodda &
+Graham 2001, Eur. J. Neurol. 8 suppl. 5; Steele et al. 2010, J. Biomech. 43, grade crouch by
+the minimum knee flexion in stance). With offsets Δ_k (knee) and Δ_h (hip) [rad]:
+
+    θ_knee,c = θ_min + Δ_k + (θ_knee − θ_min) (θ_max − θ_min − Δ_k) / (θ_max − θ_min)
+    θ_hip,c  = θ_hip + Δ_h
+
+(θ_min, θ_max the extremes of the normal knee curve): the knee never extends below
+θ_min + Δ_k, keeps its peak swing flexion, and so moves through a smaller range; the hip is
+flexed by Δ_h throughout (hip extension deficit). The phase timing (Perry & Burnfield) is
+kept. The values of Δ_k, Δ_h are the problem file's, stated there.
+
 True gait phases (Perry & Burnfield, *Gait Analysis: Normal and Pathological Function*,
 2nd ed., 2010): loading response 0–12 %, mid-stance 12–31 %, terminal stance 31–50 %,
 pre-swing 50–62 %, initial swing 62–75 %, mid-swing 75–87 %, terminal swing 87–100 % of the
@@ -45,7 +58,8 @@ PHASE_STARTS = (0.0, 0.12, 0.31, 0.50, 0.62, 0.75, 0.87)
 @dataclass(frozen=True)
 class GaitRecordingSpec:
     """stride_time T [s]; strides; stride_cv σ [-]; change_at: first stride of the new speed
-    (None: no change); stride_time_after [s]; gyro_noise σ_ω [rad/s]; dt [s]; seed."""
+    (None: no change); stride_time_after [s]; gyro_noise σ_ω [rad/s]; dt [s]; seed;
+    knee_offset Δ_k, hip_offset Δ_h [rad]: crouch gait (0, 0: normal walking)."""
 
     stride_time: float = 1.2
     strides: int = 20
@@ -56,6 +70,12 @@ class GaitRecordingSpec:
     dt: float = 0.001
     seed: int = 0
     harmonics: int = 8
+    knee_offset: float = 0.0
+    hip_offset: float = 0.0
+
+    @property
+    def crouch(self) -> bool:
+        return self.knee_offset != 0.0 or self.hip_offset != 0.0
 
     def validate(self) -> None:
         if not (self.stride_time > 0 and self.stride_time_after > 0 and self.dt > 0 and self.strides >= 2):
@@ -63,6 +83,13 @@ class GaitRecordingSpec:
         if not 0 <= self.stride_cv < 0.2 or self.gyro_noise < 0:
             raise ProblemError(f"stride_cv must be in [0, 0.2) and gyro_noise >= 0; got {self.stride_cv}, "
                                f"{self.gyro_noise}")
+        lo, hi = knee_range(self.harmonics)
+        if not 0.0 <= self.knee_offset < hi - lo:
+            raise ProblemError(f"knee_offset must be in [0, {np.degrees(hi - lo):.1f}) deg (the normal knee range); "
+                               f"got {np.degrees(self.knee_offset):.1f} deg")
+        if not 0.0 <= self.hip_offset <= np.radians(45.0):
+            raise ProblemError(f"hip_offset must be in [0, 45] deg (extra hip flexion of crouch); got "
+                               f"{np.degrees(self.hip_offset):.1f} deg")
 
 
 @dataclass
@@ -93,6 +120,12 @@ def knee_coefficients(harmonics: int = 8) -> np.ndarray:
     return _fourier(u, CubicSpline(ph, ang, bc_type="periodic")(u), harmonics)
 
 
+def knee_range(harmonics: int = 8) -> tuple[float, float]:
+    """(θ_min, θ_max) [rad] of the normal knee flexion reconstruction over the cycle."""
+    k = _evaluate(knee_coefficients(harmonics), np.linspace(0.0, 1.0, 1001))
+    return float(k.min()), float(k.max())
+
+
 def synthesize(spec: GaitRecordingSpec | None = None) -> GaitRecording:
     """Walking recording of ``spec`` (see the module docstring)."""
     spec = spec or GaitRecordingSpec()
@@ -107,9 +140,13 @@ def synthesize(spec: GaitRecordingSpec | None = None) -> GaitRecording:
     c = (t - starts[i]) / T[i]
     hip = HipGaitProfile(stride_time=1.0, harmonics=spec.harmonics)
     knee = knee_coefficients(spec.harmonics)
-    hip_angle = hip.angle(c)
+    hip_angle = hip.angle(c) + spec.hip_offset
     hip_vel = hip.angle(c, 1) / T[i]
-    omega_true = hip_vel - _evaluate(knee, c, 1) / T[i]
+    knee_scale = 1.0
+    if spec.knee_offset:
+        lo, hi = knee_range(spec.harmonics)
+        knee_scale = (hi - lo - spec.knee_offset) / (hi - lo)
+    omega_true = hip_vel - knee_scale * _evaluate(knee, c, 1) / T[i]
     omega = omega_true + spec.gyro_noise * rng.standard_normal(t.size)
     starts_arr = np.array(PHASE_STARTS)
     phase = np.searchsorted(starts_arr, c, side="right") - 1
