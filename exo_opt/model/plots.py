@@ -54,6 +54,71 @@ def plot_mechanism(ax, system: System, q: np.ndarray, plane=(0, 1), color="k", a
     ax.set_ylabel("y [mm]")
 
 
+#: |J entry| below this fraction of the largest |J| entry is a structural zero.
+STRUCTURAL_ZERO = 1e-12
+
+
+def _si_unit(name: str, kinds: dict[str, str]) -> str:
+    return "m" if kinds.get(name) == "prismatic" else "rad"
+
+
+def robust_limit(values: np.ndarray, percentile: float = 99.0) -> float:
+    """Colour limit v for a symmetric scale [−v, v]: the ``percentile`` of |values| taken as
+    an order statistic of the data (numpy ``method="lower"``), so that with up to 100 finite
+    values the single largest one never sets the scale. Values beyond v are drawn at the
+    ends of the scale (the colour bar shows arrows). 0 when no value is finite and nonzero."""
+    a = np.abs(np.asarray(values, float))
+    a = a[np.isfinite(a) & (a > 0)]
+    if a.size == 0:
+        return 0.0
+    if a.size == 1:
+        return float(a[0])
+    return float(np.percentile(a, percentile, method="lower"))
+
+
+def jacobian_figure(result, system: System):
+    """Figure of the closed-chain Jacobian J = ∂θ/∂q_a over a 2-D sweep: one panel per entry
+    ∂θ_i/∂q_j [SI: rad/rad, m/rad, rad/m or m/m] on the swept grid (degrees / mm on the axes).
+
+    Entries with |J_ij| < ``STRUCTURAL_ZERO`` × max|J| (over every entry and valid point)
+    are structural zeros and drawn as exactly 0; a panel that is zero everywhere says so
+    in its title. Each panel has a diverging scale symmetric about 0 with limits
+    ±:func:`robust_limit` of its values, so one outlying point cannot compress the rest;
+    blank cells are unreachable or outside the joint limits. Returns the Figure."""
+    kinds = dict(zip(system.coordinate_names, system.joint_kinds))
+    shape = result.shape()
+    axes = result.spec.axes
+    X = result.grid[:, 0].reshape(shape)
+    Y = result.grid[:, 1].reshape(shape)
+    sx, ux = _display(axes[0].name, kinds)
+    sy, uy = _display(axes[1].name, kinds)
+    valid = result.valid
+    J = np.where(valid[:, None, None], result.J, np.nan)
+    finite = np.isfinite(J)
+    scale = float(np.max(np.abs(J[finite]))) if finite.any() else 0.0
+    J = np.where(finite & (np.abs(J) < STRUCTURAL_ZERO * scale), 0.0, J)
+    no, ni = J.shape[1:]
+    fig, axs = plt.subplots(no, ni, figsize=(4.0 * ni, 3.2 * no), squeeze=False)
+    for i in range(no):
+        for j in range(ni):
+            Z = J[:, i, j].reshape(shape)
+            out, inp = result.outputs[i], result.inputs[j]
+            unit = f"{_si_unit(out, kinds)}/{_si_unit(inp, kinds)}"
+            v = robust_limit(Z)
+            zero = v == 0.0 and np.isfinite(Z).any()
+            ax = axs[i, j]
+            cs = ax.pcolormesh(X * sx, Y * sy, Z, shading="auto", cmap="coolwarm",
+                               vmin=-(v or 1.0), vmax=v or 1.0)
+            clipped = bool(np.nanmax(np.abs(Z), initial=0.0) > v) if not zero else False
+            fig.colorbar(cs, ax=ax, label=f"∂{out}/∂{inp} [{unit}]", extend="both" if clipped else "neither")
+            ax.set_title(f"∂{out}/∂{inp}" + (" ≡ 0 (structural zero)" if zero else ""), fontsize=9)
+            ax.set_xlabel(f"{axes[0].name} [{ux}]")
+            ax.set_ylabel(f"{axes[1].name} [{uy}]")
+    fig.suptitle(f"{system.name}: closed-chain Jacobian (blank: unreachable or out of limits)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
 def sweep_figures(result, system: System, out_dir: str | Path) -> list[Path]:
     """Figures of a :class:`~exo_opt.model.workspace.SweepResult`: outputs and Jacobian entries
     over the swept coordinates, and mechanism snapshots."""
@@ -81,23 +146,15 @@ def sweep_figures(result, system: System, out_dir: str | Path) -> list[Path]:
             ax.set_xlabel(f"{axes[0].name} [{ux}]")
             ax.set_ylabel(f"{axes[1].name} [{uy}]")
             ax.set_title(f"{name} (blank: unreachable or out of limits)", fontsize=8)
+        if not shown:
+            axs[0, 0].set_axis_off()
+            axs[0, 0].text(0.5, 0.5, "no coordinate varies over the valid points", ha="center")
         fig.tight_layout()
         files.append(out_dir / "outputs.png")
         savefig_atomic(fig, files[-1], dpi=120)
         plt.close(fig)
-        no, ni = result.J.shape[1:]
-        fig, axs = plt.subplots(no, ni, figsize=(4.0 * ni, 3.2 * no), squeeze=False)
-        for i in range(no):
-            for j in range(ni):
-                Z = np.where(valid, result.J[:, i, j], np.nan).reshape(shape)
-                ax = axs[i, j]
-                cs = ax.pcolormesh(X * sx, Y * sy, Z, shading="auto", cmap="coolwarm")
-                fig.colorbar(cs, ax=ax)
-                ax.set_title(f"∂{result.outputs[i]}/∂{result.inputs[j]}", fontsize=9)
-                ax.set_xlabel(f"{axes[0].name} [{ux}]")
-                ax.set_ylabel(f"{axes[1].name} [{uy}]")
-        fig.tight_layout()
         files.append(out_dir / "jacobian.png")
+        fig = jacobian_figure(result, system)
         savefig_atomic(fig, files[-1], dpi=110)
         plt.close(fig)
     # 1-D slices through the reference point of every swept axis
@@ -114,7 +171,9 @@ def sweep_figures(result, system: System, out_dir: str | Path) -> list[Path]:
             s, u = _display(name, kinds)
             ax.plot(result.grid[mask, d] * sa, result.column(name)[mask] * s, ".-", label=f"{name} [{u}]")
         ax.set_xlabel(f"{a.name} [{ua}]")
-        ax.set_title("others at reference", fontsize=8)
+        units = sorted({_display(name, kinds)[1] for name in result.outputs})
+        ax.set_ylabel(f"closed-chain coordinate [{' | '.join(units)}]")
+        ax.set_title(f"along {a.name}, others at reference", fontsize=8)
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     fig.tight_layout()
