@@ -49,6 +49,12 @@ class MeasurementModel:
     symbol: str = "SX"
     angle_inputs: list[str] = []
     angle_outputs: list[str] = []
+    output_units: dict[str, str] = {}  # SI unit of each output ("rad", "m", "N m", ...)
+
+    def output_unit(self, name: str) -> str:
+        """SI unit of output ``name`` ("" when the model does not say): ``output_units``,
+        else "rad" for the angle outputs."""
+        return self.output_units.get(name) or ("rad" if name in self.angle_outputs else "")
 
     def parameter_defaults(self) -> list[ParameterDefault]:
         raise NotImplementedError
@@ -215,6 +221,7 @@ class ClosedChainModel(MeasurementModel):
         rev = {n for k, n in enumerate(system.coordinate_names) if system.joint_kinds[k] == "revolute"}
         self.angle_inputs = [n for n in self.inputs if n in rev]
         self.angle_outputs = [n for n in self.outputs if n in rev]
+        self.output_units = {n: "rad" if n in rev else "m" for n in self.outputs}
         self._out_rows = system.indices(self.outputs).tolist()
         self._keep = None  # (latent indices, constraint rows) after focus()
         self._chain = None
@@ -418,6 +425,8 @@ class CableModel(MeasurementModel):
         rev = {n for k, n in enumerate(system.coordinate_names) if system.joint_kinds[k] == "revolute"}
         self.angle_inputs = [n for n in self.inputs if n in rev]
         self.angle_outputs = []  # winch angles may turn several times: no degree check
+        self.output_units = {**{f"{c}.length": "m" for c in self.cables.names},
+                             **{f"{c}.motor": "rad" for c in self.cables.names}}
         self._order = [system.coordinate_names.index(n) for n in self.inputs]
         self._f = None
 

@@ -197,14 +197,23 @@ class CalibrationResult:
         """result.json (atomic, last) and figures; returns the files written."""
         return write_result(self, out_dir)
 
-    def figures(self, out_dir: Path) -> list[Path]:
+    def _channel_display(self, c) -> tuple[float, str]:
+        """(scale, unit) showing channel c to a person (deg, mm, ...); (1, "") if unknown."""
+        from exo_opt.model.plots import screen_unit
+
+        unit = self.problem.model.output_unit(c.output)
+        return screen_unit(unit) if unit else (1.0, "")
+
+    def residuals_figure(self):
+        """Histograms of the fit residuals e = model − measured per fit channel on the fit rows,
+        before (nominal) and after calibration, in degrees / millimetres (in units of the
+        channel's σ when the model gives no unit). Returns the Figure."""
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        pb, files = self.problem, []
-        # residuals before / after on the fit rows
+        pb = self.problem
         U = pb.input_matrix(pb.data, self.solution.rows)
         Yb = pb.model.predict(self.theta_before, U)
         Ya = pb.model.predict(self.theta, U)
@@ -212,17 +221,31 @@ class CalibrationResult:
         for ax, c in zip(axes[0], pb.fit_channels):
             k = pb.model.output_index(c.output)
             y = pb.data.columns[c.column][self.solution.rows]
+            scale, unit = self._channel_display(c)
+            if not unit:
+                scale, unit = 1.0 / c.sigma, "σ"
             for Y, lab in ((Yb, "before"), (Ya, "after")):
-                e = (Y[k] - y) / c.sigma
+                e = (Y[k] - y) * scale
                 ax.hist(e[np.isfinite(e)], bins=30, alpha=0.6, label=lab)
             ax.set_title(c.column)
-            ax.set_xlabel("residual / σ")
+            ax.set_xlabel(f"{c.column} residual, model − measured [{unit}]")
+            ax.set_ylabel("count")
         axes[0][0].legend()
         fig.tight_layout()
-        savefig_atomic(fig, out_dir / "residuals.png", dpi=110)
-        plt.close(fig)
-        files.append(out_dir / "residuals.png")
-        # predicted vs measured traces
+        return fig
+
+    def traces_figure(self):
+        """Measured and predicted (before / after calibration) channels against time, on the
+        validation recording when there is one, in degrees / millimetres; lines break where the
+        time step exceeds 1.5 × its median (data gaps). Returns the Figure."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from exo_opt.model.plots import break_gaps
+
+        pb = self.problem
         chans = pb.validation_channels or pb.fit_channels
         rec = pb.validation_data if pb.validation_channels else pb.data
         Pb, Pa = pb.predictions(self.theta_before, rec), pb.predictions(self.theta, rec)
@@ -231,16 +254,29 @@ class CalibrationResult:
         fig, axes = plt.subplots(len(chans), 1, figsize=(8, 1.8 * len(chans) + 0.6), squeeze=False, sharex=True)
         for ax, c in zip(axes[:, 0], chans):
             k = pb.model.output_index(c.output)
-            ax.plot(t, rec.columns[c.column], "k.", ms=1.5, label="measured")
-            ax.plot(t, Pb[k], "C0-", lw=0.8, label="before")
-            ax.plot(t, Pa[k], "C3-", lw=0.8, label="after")
-            ax.set_ylabel(c.column)
+            scale, unit = self._channel_display(c)
+            tt, ym, yb, ya = break_gaps(t, rec.columns[c.column], Pb[k], Pa[k])
+            ax.plot(tt, ym * scale, "k.", ms=1.5, label="measured")
+            ax.plot(tt, yb * scale, "C0-", lw=0.8, label="before")
+            ax.plot(tt, ya * scale, "C3-", lw=0.8, label="after")
+            ax.set_ylabel(f"{c.column} [{unit}]" if unit else c.column)
         axes[0, 0].legend(loc="upper right", fontsize=7)
-        axes[-1, 0].set_xlabel("time [s]" if pb.time_column else "sample")
+        axes[-1, 0].set_xlabel("time [s]" if pb.time_column else "sample [#]")
         fig.tight_layout()
-        savefig_atomic(fig, out_dir / "traces.png", dpi=110)
-        plt.close(fig)
-        files.append(out_dir / "traces.png")
+        return fig
+
+    def figures(self, out_dir: Path) -> list[Path]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        pb, files = self.problem, []
+        for name, make in (("residuals.png", self.residuals_figure), ("traces.png", self.traces_figure)):
+            fig = make()
+            savefig_atomic(fig, out_dir / name, dpi=110)
+            plt.close(fig)
+            files.append(out_dir / name)
         if self.monte_carlo is not None and self.monte_carlo.runs:
             mc = self.monte_carlo
             ref = mc.truth if mc.truth is not None else np.median(mc.estimates, axis=0)
@@ -250,7 +286,7 @@ class CalibrationResult:
                 scale, unit = np.full(len(mc.names), 1e3), "[mm]"
             else:  # mixed units: in units of the starting spread
                 sp = mc.start_spread if mc.start_spread is not None else np.ones(len(mc.names))
-                scale, unit = 1.0 / np.where(sp > 0, sp, 1.0), "/ start σ"
+                scale, unit = 1.0 / np.where(sp > 0, sp, 1.0), "[start σ]"
             E = (mc.estimates - ref) * scale
             for j in range(len(mc.names)):
                 ok = mc.success
@@ -262,6 +298,7 @@ class CalibrationResult:
                        widths=0.5, showfliers=False)
             ax.axhline(0, color="k", lw=0.6)
             ax.set_xticks(range(len(mc.names)), mc.names, rotation=45, ha="right")
+            ax.set_xlabel("parameter component")
             ax.set_ylabel("(estimate − " + ("truth" if mc.truth is not None else "median") + ") " + unit)
             ax.set_title(f"{mc.runs} runs: estimates (dots) and starting guesses (boxes)")
             fig.tight_layout()

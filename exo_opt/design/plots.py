@@ -125,15 +125,32 @@ def hip_spring_figures(problem, sol, out_dir: Path) -> list[Path]:
     return files
 
 
-def linkage_figures(problem, sol, out_dir: Path) -> list[Path]:
-    """Mechanism drawings at the optimized postures (optimized link lengths)."""
+def _group_key(group: str):
+    """Sort key of a posture group: finger sizes numerically, named postures by name."""
+    try:
+        return (0, float(group), "")
+    except ValueError:
+        return (1, 0.0, group)
+
+
+def _tag_key(tag: str):
+    """Sort key of a posture tag ``<group>`` or ``<size>:<sample>``."""
+    head, _, k = tag.partition(":")
+    return (_group_key(head), int(k) if k.isdigit() else 0, tag)
+
+
+def linkage_figure(problem, sol):
+    """Mechanism drawings (x, y [mm]) at the optimized postures with the optimized link
+    lengths: one panel per posture group in sorted order — per finger size s (postures
+    tagged ``<s>:<k>``, panel titled "hand size s × nominal") or per named posture
+    (e.g. "extended", "flexed"), postures coloured along the flexion. Returns the Figure,
+    or None when the solve failed."""
     from exo_opt.model.plots import plot_mechanism
 
-    out_dir = Path(out_dir)
     if not sol.ok:
-        return []
+        return None
     sysm = problem.system
-    tags = sorted({k[2:].split("]")[0] for k in sol.x if k.startswith("q[")})
+    tags = sorted({k[2:].split("]")[0] for k in sol.x if k.startswith("q[")}, key=_tag_key)
     groups = {}
     for tag in tags:
         groups.setdefault(tag.split(":")[0], []).append(tag)
@@ -145,7 +162,8 @@ def linkage_figures(problem, sol, out_dir: Path) -> list[Path]:
             for n, v in sol.x.items():
                 if n in sysm.parameter_names:
                     p[sysm.parameter_index(n)] = v
-            if hasattr(problem, "size_parameters") and ":" in tg[0]:
+            sized = hasattr(problem, "size_parameters") and ":" in tg[0]
+            if sized:
                 for n, v in problem.size_parameters(float(g)).items():
                     p[sysm.parameter_index(n)] = v
             sysm.set_parameters(p)
@@ -153,11 +171,18 @@ def linkage_figures(problem, sol, out_dir: Path) -> list[Path]:
             for c, tag in enumerate(tg):
                 q = np.array([sol.x[f"q[{tag}].{nm}"] for nm in sysm.coordinate_names])
                 plot_mechanism(a, sysm, q, color=cmap(c / max(len(tg) - 1, 1)), alpha=0.8)
-            a.set_title(f"{problem.name}: {g}", fontsize=9)
+            what = f"hand size {float(g):g} × nominal" if sized else f"{g} posture"
+            a.set_title(f"{problem.name}: {what}" + (f", {len(tg)} postures" if len(tg) > 1 else ""), fontsize=9)
             a.grid(alpha=0.3)
     finally:
         sysm.set_parameters(saved)
-    return [_save(fig, out_dir / "mechanism.png")]
+    return fig
+
+
+def linkage_figures(problem, sol, out_dir: Path) -> list[Path]:
+    """``mechanism.png``: :func:`linkage_figure` (nothing when the solve failed)."""
+    fig = linkage_figure(problem, sol)
+    return [] if fig is None else [_save(fig, Path(out_dir) / "mechanism.png")]
 
 
 def _req_label(nlp, name: str) -> str:

@@ -149,8 +149,29 @@ def _signature_figure(d: Diagnosis, name: str, path: Path, plt) -> None:
     """The plot that named ``name``: its signature feature in the residual of the final model
     without it (the nominal residual when it is the only effect)."""
     ctx, res = without(d, name)
-    feats = sg.features_of(name)
-    chans = d.plant.effect_channels(fx.create(name))
+    fig = signature_figure(name, d.plant.effect_channels(fx.create(name)), ctx, res,
+                           d.plant.channel_units, d.plant.signal_labels)
+    savefig_atomic(fig, path, dpi=110)
+    plt.close(fig)
+
+
+def signature_figure(name: str, channels: list[str], ctx: dict, res: dict, channel_units: dict,
+                     signal_labels: dict):
+    """Figure of the signature feature that names effect ``name``, one panel per channel the
+    effect acts on, titled "<channel>: <effect>, <what is shown>".
+
+    ctx: the plant context (``signals`` with ``input`` [rad], ``rate`` [rad/s], ``load``
+    [N·m]; ``predictions`` and ``measured`` per channel [SI]; ``dt`` [s]); res: residual
+    per channel [SI, the channel's unit in ``channel_units``]; signal_labels: display names
+    of the signals. Residuals are shown in deg / mN·m / mm, lags in ms. Features:
+    direction step (residual vs input, rising and falling), input lag (normalized
+    cross-correlation of prediction and measurement against the lag, its peak), channel
+    mean (histogram of the residual and its mean), otherwise the residual and its binned
+    mean against the load (gain, cubic) or the input position. Returns the Figure."""
+    import matplotlib.pyplot as plt
+
+    chans = list(channels)
+    f = sg.features_of(name)[0]
     ncol = min(3, len(chans))
     nrow = -(-len(chans) // ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(5 * ncol, 3.6 * nrow), squeeze=False)
@@ -158,49 +179,47 @@ def _signature_figure(d: Diagnosis, name: str, path: Path, plt) -> None:
         ax.set_visible(False)
     sig = ctx["signals"]
     for ax, c in zip(axes.ravel(), chans):
-        s, u = _screen(d.plant.channel_units.get(c, ""))
+        s, u = _screen(channel_units.get(c, ""))
         r = res[c] * s
-        f = feats[0]
         step = max(1, len(r) // 4000)
         if f == "direction_step":
             ax.plot(sig["input"][::step] * _DEG, r[::step], ".", ms=1, alpha=0.4, color="0.5")
             up = sig["rate"] > 0
             ax.plot(sig["input"][up][::step] * _DEG, r[up][::step], ".", ms=1.5, color="tab:red", label="input rising")
             ax.plot(sig["input"][~up][::step] * _DEG, r[~up][::step], ".", ms=1.5, color="tab:blue", label="input falling")
-            ax.set_xlabel(f"{d.plant.signal_labels.get('input', 'input position')} [deg]")
-            ax.set_title(f"{name}: residual steps with the direction of motion", fontsize=9)
+            ax.set_xlabel(f"{signal_labels.get('input', 'input position')} [deg]")
+            ax.set_ylabel(f"{c} residual without {name} [{u}]")
+            ax.set_title(f"{c}: {name}, residual steps with the direction of motion", fontsize=9)
+            ax.legend(fontsize=7, markerscale=6)
         elif f == "input_lag":
             est = rs.cross_correlation_lag(ctx["predictions"][c], ctx["measured"][c], ctx["dt"], 0.05)
             ax.plot(est.lags_s * 1e3, est.xcorr, color="tab:blue")
             ax.axvline(est.lag_s * 1e3, color="tab:red", label=f"peak at {est.lag_s * 1e3:.2f} ms")
             ax.set_xlabel("lag of measurement behind model [ms]")
-            ax.set_ylabel("normalized cross-correlation")
-            ax.set_title(f"{name}: cross-correlation peak", fontsize=9)
+            ax.set_ylabel(f"{c}: normalized cross-correlation [1]")
+            ax.set_title(f"{c}: {name}, cross-correlation of model and measurement", fontsize=9)
             ax.legend(fontsize=7)
-            continue
         elif f == "channel_mean":
             ax.hist(r, bins=80, color="tab:blue")
             ax.axvline(np.mean(r), color="tab:red", label=f"mean {np.mean(r):.3g} {u}")
-            ax.set_xlabel(f"{c} residual [{u}]")
-            ax.set_title(f"{name}: constant offset", fontsize=9)
+            ax.set_xlabel(f"{c} residual without {name} [{u}]")
+            ax.set_ylabel("count")
+            ax.set_title(f"{c}: {name}, constant offset", fontsize=9)
             ax.legend(fontsize=7)
-            continue
         else:
-            x = sig["load"] if f in ("gain", "cubic") else sig["input"]
-            xs, xu = (1e3, "mN·m") if f in ("gain", "cubic") else (_DEG, "deg")
+            on_load = f in ("gain", "cubic")
+            x = sig["load"] if on_load else sig["input"]
+            xs, xu = (1e3, "mN·m") if on_load else (_DEG, "deg")
             ax.plot(x[::step] * xs, r[::step], ".", ms=1, color="tab:blue")
             centres, means, _ = rs.binned_mean(x, r, bins=20)
             ax.plot(centres * xs, means, "-", color="tab:red", lw=1.5, label="binned mean")
             ax.legend(fontsize=7)
-            what = "load" if f in ("gain", "cubic") else "input"
-            ax.set_xlabel(f"{d.plant.signal_labels.get(what, 'nominal ' + what)} [{xu}]")
-            ax.set_title(f"{name}: residual vs {'load' if f in ('gain', 'cubic') else 'position'}", fontsize=9)
-        ax.set_ylabel(f"{c} residual without {name} [{u}]")
-        if f == "direction_step":
-            ax.legend(fontsize=7, markerscale=6)
+            what = "load" if on_load else "input"
+            ax.set_xlabel(f"{signal_labels.get(what, 'nominal ' + what)} [{xu}]")
+            ax.set_ylabel(f"{c} residual without {name} [{u}]")
+            ax.set_title(f"{c}: {name}, residual vs {'load' if on_load else 'position'}", fontsize=9)
     fig.tight_layout()
-    savefig_atomic(fig, path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def write_report(d: Diagnosis, out_dir: str | Path, with_figures: bool = True) -> Path:

@@ -20,6 +20,33 @@ def _display(name: str, kinds: dict[str, str]) -> tuple[float, str]:
     return (1e3, "mm") if kinds.get(name) == "prismatic" else (180.0 / np.pi, "deg")
 
 
+_SCREEN = {"rad": (180.0 / np.pi, "deg"), "m": (1e3, "mm"), "N m": (1.0, "N·m"), "N·m": (1.0, "N·m"),
+           "rad/s": (180.0 / np.pi, "deg/s"), "s": (1e3, "ms")}
+
+
+def screen_unit(si_unit: str) -> tuple[float, str]:
+    """(scale, unit) to show a quantity of SI unit ``si_unit`` to a person: rad → deg,
+    m → mm, s → ms, N m → N·m; other units unchanged (scale 1)."""
+    return _SCREEN.get(si_unit, (1.0, si_unit))
+
+
+def break_gaps(t: np.ndarray, *series: np.ndarray, factor: float = 1.5):
+    """(t, *series) with a NaN row inserted wherever the time step exceeds ``factor`` × the
+    median step, so that plotted lines stop at data gaps instead of bridging them.
+
+    t: sample times [s] (or sample numbers), increasing; series: arrays of len(t) (1-D or
+    N × k). Arrays are returned as floats; with fewer than three samples they are unchanged."""
+    t = np.asarray(t, float)
+    ys = [np.asarray(y, float) for y in series]
+    if t.size < 3:
+        return (t, *ys)
+    dt = np.diff(t)
+    gaps = np.flatnonzero(dt > factor * np.median(dt)) + 1
+    if gaps.size == 0:
+        return (t, *ys)
+    return (np.insert(t, gaps, np.nan), *(np.insert(y, gaps, np.nan, axis=0) for y in ys))
+
+
 def mechanism_segments(system: System, q: np.ndarray, data=None) -> list[tuple[np.ndarray, np.ndarray, bool]]:
     """Line segments (world points a, b, is_limb) drawing every link: from the link's joint
     origin to each point attached to it (child joints, loop frames); is_limb marks links
