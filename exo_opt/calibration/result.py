@@ -226,7 +226,9 @@ class CalibrationResult:
                 scale, unit = 1.0 / c.sigma, "σ"
             for Y, lab in ((Yb, "before"), (Ya, "after")):
                 e = (Y[k] - y) * scale
-                ax.hist(e[np.isfinite(e)], bins=30, alpha=0.6, label=lab)
+                e = e[np.isfinite(e)]
+                flat = e.size == 0 or np.ptp(e) <= 1e-9 * max(1.0, float(np.max(np.abs(e))))
+                ax.hist(e, bins=1 if flat else 30, alpha=0.6, label=lab)  # one bar for an exact fit
             ax.set_title(c.column)
             ax.set_xlabel(f"{c.column} residual, model − measured [{unit}]")
             ax.set_ylabel("count")

@@ -13,12 +13,13 @@ from exo_opt.model.plots import plt
 
 def plot_panels(path: str | Path, t: np.ndarray, panels: list[tuple[str, list[tuple[str, np.ndarray]], str]],
                 title: str) -> Path:
-    """Stacked time-series panels: (panel title, [(label, series)], y unit)."""
+    """Stacked time-series panels against t [s]: (panel title, [(label, series)], y unit);
+    each y axis is labelled "<panel title> [<unit>]"."""
     fig, axs = plt.subplots(len(panels), 1, figsize=(8, 2.3 * len(panels)), sharex=True, squeeze=False)
     for ax, (ptitle, series, unit) in zip(axs[:, 0], panels):
         for label, y in series:
             ax.plot(t, y, lw=1.0, label=label)
-        ax.set_ylabel(unit)
+        ax.set_ylabel(f"{ptitle} [{unit}]", fontsize=8)
         ax.set_title(ptitle, fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper right")

@@ -214,7 +214,7 @@ def sweep_figures(result, out_dir: Path, max_panels: int = 4) -> list[Path]:
     def label(q):
         if q == "objective":
             return f"objective [{nlp.objective_unit}]"
-        return f"{q} [{var_units.get(q, '')}]"
+        return f"{q} [{var_units[q]}]" if var_units.get(q) else q
 
     if len(names) == 1:
         x, xu = _display(result.axes[names[0]], units[names[0]])

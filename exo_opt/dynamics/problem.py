@@ -411,7 +411,7 @@ class RigidBodyIdentificationResult:
             ax.plot(mo.t[rows], tau[:, j], "k-", lw=0.6, label="measured")
             for (lab, P), col in zip(preds.items(), ("C0", "C2", "C3")):
                 ax.plot(mo.t[rows], P[:, j], col, lw=0.6, label=lab)
-            ax.set_ylabel(f"{m.joints[j]} [{m.torque_units[j]}]", fontsize=7)
+            ax.set_ylabel(f"{m.joints[j]} torque [{m.torque_units[j]}]", fontsize=7)
         axes[0, 0].legend(fontsize=6, loc="upper right", ncol=4)
         axes[-1, 0].set_xlabel("time [s]")
         fig.tight_layout()
@@ -422,8 +422,10 @@ class RigidBodyIdentificationResult:
         for ax, j in zip(axes[0], fitted):
             ax.plot(mo.v[rows, j], tau[:, j] - preds["URDF"][:, j], ".", ms=1, color="0.6", label="URDF")
             ax.plot(mo.v[rows, j], tau[:, j] - preds["consistent"][:, j], ".", ms=1, color="C3", label="consistent")
-            ax.set_xlabel(f"{m.joints[j]} velocity", fontsize=7)
-            ax.set_title(f"residual [{m.torque_units[j]}]", fontsize=7)
+            vu = "m/s" if m.torque_units[j] == "N" else "rad/s"
+            ax.set_xlabel(f"{m.joints[j]} velocity [{vu}]", fontsize=7)
+            ax.set_ylabel(f"{m.joints[j]} torque residual [{m.torque_units[j]}]", fontsize=7)
+            ax.set_title(f"{m.joints[j]}: residual vs velocity", fontsize=7)
         axes[0, 0].legend(fontsize=6, markerscale=6)
         fig.tight_layout()
         p2 = out_dir / "residual_vs_velocity.png"

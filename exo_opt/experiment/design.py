@@ -198,11 +198,15 @@ class ExperimentDesign:
         files.append(out_dir / "motion.png")
         fig, ax = plt.subplots(figsize=(max(6, 0.45 * len(self.names)), 3.5))
         k = np.arange(len(self.names))
-        scale = np.array([1e3 if self.units.get(nm) == "m" else 1.0 for nm in self.names])
+        from exo_opt.model.plots import screen_unit
+
+        shown = [screen_unit(self.units.get(nm) or "m") for nm in self.names]
+        scale = np.array([sc for sc, _ in shown])
         ax.bar(k - 0.2, Z95 * self.se_default * scale, 0.4, label="default excitation")
         ax.bar(k + 0.2, Z95 * self.se_designed * scale, 0.4, label="designed")
         ax.set_xticks(k, self.names, rotation=60, ha="right")
-        ax.set_ylabel("predicted 95 % half-width [mm]")
+        ax.set_xlabel("parameter component")
+        ax.set_ylabel(f"predicted 95 % half-width [{' | '.join(dict.fromkeys(u for _, u in shown))}]")
         ax.set_yscale("log")
         ax.legend()
         fig.tight_layout()

@@ -54,13 +54,14 @@ def heatmaps(tmap: TorqueMap, name: str, path: str | Path, scale: float = 1.0, u
         if len(tmap.axes) == 1:
             ax.plot(ax0.values * s0, Z, ".-")
             ax.set_xlabel(f"{ax0.name} [{u0}]")
+            ax.set_ylabel(("log10 " if log else "") + f"{name} [{unit or a.unit}]")
             ax.grid(alpha=0.3)
         else:
             ax1 = tmap.axes[1]
             s1, u1 = _axis_scale(ax1.unit)
             X, Y = np.meshgrid(ax0.values * s0, ax1.values * s1, indexing="ij")
             cs = ax.pcolormesh(X, Y, Z, shading="auto", cmap=cmap)
-            fig.colorbar(cs, ax=ax, label=("log10 " if log else "") + f"[{unit or a.unit}]")
+            fig.colorbar(cs, ax=ax, label=("log10 " if log else "") + f"{name} [{unit or a.unit}]")
             sing = tmap.singular
             if sing.any():
                 ax.plot(X[sing], Y[sing], "x", color="crimson", ms=4, label="singular")
