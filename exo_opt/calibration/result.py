@@ -302,7 +302,7 @@ class CalibrationResult:
             ax.set_xticks(range(len(mc.names)), mc.names, rotation=45, ha="right")
             ax.set_xlabel("parameter component")
             ax.set_ylabel("(estimate − " + ("truth" if mc.truth is not None else "median") + ") " + unit)
-            ax.set_title(f"{mc.runs} runs: estimates (dots) and starting guesses (boxes)")
+            ax.set_title(f"{mc.runs} runs: estimates (dots) and starting guesses (boxes)", fontsize=9)
             fig.tight_layout()
             savefig_atomic(fig, out_dir / "monte_carlo.png", dpi=110)
             plt.close(fig)
