@@ -314,10 +314,15 @@ def test_torque_map_heatmaps_1d_and_2d(tmp_path, saved):
 
     a0, a1 = MapAxis.linspace("mcp", 0.0, 1.0, 5), MapAxis.linspace("pip", 0.0, 1.5, 4)
     g = np.add.outer(a0.values, a1.values)
-    m2 = TorqueMap("finger", "test", [a0, a1], {"tau": MapArray("tau", np.stack([g, -g], -1), "N m", "torque",
-                                                                 [["mcp", "pip"]])},
+    noise = 1e-16 * np.random.default_rng(5).standard_normal(g.shape)   # a structural zero
+    m2 = TorqueMap("finger", "test", [a0, a1], {"tau": MapArray("tau", np.stack([g, -g, noise], -1), "N m", "torque",
+                                                                 [["mcp", "pip", "dip"]])},
                    np.ones((5, 4), bool), np.ones((5, 4), bool), np.zeros((5, 4), bool))
-    check_figure(saved[heatmaps(m2, "tau", tmp_path / "tau2.png").name])
+    data = check_figure(saved[heatmaps(m2, "tau", tmp_path / "tau2.png").name])
+    titles = [a.get_title() for a in data]
+    assert titles == ["tau[mcp]", "tau[pip]", "tau[dip] ≡ 0 (structural zero)"]
+    assert np.all(np.asarray(_mesh_of(data[2]).get_array()) == 0.0)
+    np.testing.assert_allclose(np.asarray(_mesh_of(data[1]).get_array()).reshape(g.shape), -g)
     m1 = TorqueMap("finger", "test", [a0], {"tau": MapArray("tau", a0.values ** 2, "N m", "torque")},
                    np.ones(5, bool), np.ones(5, bool), np.zeros(5, bool))
     data = check_figure(saved[heatmaps(m1, "tau", tmp_path / "tau1.png").name])

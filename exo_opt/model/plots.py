@@ -85,6 +85,19 @@ def plot_mechanism(ax, system: System, q: np.ndarray, plane=(0, 1), color="k", a
 STRUCTURAL_ZERO = 1e-12
 
 
+def structural_zeros(values: np.ndarray, reference: np.ndarray | None = None,
+                     rel: float = STRUCTURAL_ZERO) -> np.ndarray:
+    """Copy of ``values`` with entries |v| < rel × max|reference| (finite entries of
+    ``reference``, default ``values``) set to exactly 0: rounding noise of quantities that
+    are zero by the structure of the mechanism. NaN stays NaN."""
+    v = np.array(values, float)
+    ref = np.abs(np.asarray(values if reference is None else reference, float))
+    ref = ref[np.isfinite(ref)]
+    scale = float(ref.max()) if ref.size else 0.0
+    v[np.isfinite(v) & (np.abs(v) < rel * scale)] = 0.0
+    return v
+
+
 def _si_unit(name: str, kinds: dict[str, str]) -> str:
     return "m" if kinds.get(name) == "prismatic" else "rad"
 
@@ -120,10 +133,7 @@ def jacobian_figure(result, system: System):
     sx, ux = _display(axes[0].name, kinds)
     sy, uy = _display(axes[1].name, kinds)
     valid = result.valid
-    J = np.where(valid[:, None, None], result.J, np.nan)
-    finite = np.isfinite(J)
-    scale = float(np.max(np.abs(J[finite]))) if finite.any() else 0.0
-    J = np.where(finite & (np.abs(J) < STRUCTURAL_ZERO * scale), 0.0, J)
+    J = structural_zeros(np.where(valid[:, None, None], result.J, np.nan))
     no, ni = J.shape[1:]
     fig, axs = plt.subplots(no, ni, figsize=(4.0 * ni, 3.2 * no), squeeze=False)
     for i in range(no):

@@ -4,13 +4,14 @@ valid are blank (unreachable / outside limits) and singular ones are marked with
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from exo_opt.io import savefig_atomic
-from exo_opt.model.plots import plt
+from exo_opt.model.plots import plt, structural_zeros
 
 if TYPE_CHECKING:  # annotations only: the result module draws its figures with this one
     from exo_opt.torque_map.result import TorqueMap
@@ -35,7 +36,10 @@ def _panels(tmap: TorqueMap, name: str) -> list[tuple[tuple, str]]:
 
 def heatmaps(tmap: TorqueMap, name: str, path: str | Path, scale: float = 1.0, unit: str | None = None,
              cmap: str = "viridis", log: bool = False, max_panels: int = 12) -> Path:
-    """One figure with a panel per component of array ``name`` (1-D grids: line plots)."""
+    """One figure with a panel per component of array ``name`` (1-D grids: line plots), in
+    ``unit`` after multiplying by ``scale`` (default: the array's own unit). Entries below
+    1e-12 × the array's largest |value| over the valid points are structural zeros, drawn
+    as exactly 0 (a panel that is zero everywhere says so in its title)."""
     path = Path(path)
     a = tmap.arrays[name]
     panels = _panels(tmap, name)[:max_panels]
@@ -45,10 +49,13 @@ def heatmaps(tmap: TorqueMap, name: str, path: str | Path, scale: float = 1.0, u
     valid = tmap.valid
     ax0 = tmap.axes[0]
     s0, u0 = _axis_scale(ax0.unit)
+    shown = np.where(valid.reshape(valid.shape + (1,) * (a.data.ndim - valid.ndim)), a.data, np.nan)
     for p, (comp, title) in enumerate(panels):
         ax = axs[p // ncol, p % ncol]
-        Z = a.data[(Ellipsis,) + comp] if comp else a.data
-        Z = np.where(valid, Z, np.nan) * scale
+        raw = shown[(Ellipsis,) + comp] if comp else shown
+        Z = structural_zeros(raw, shown) * scale
+        if np.isfinite(Z).any() and np.all(Z[np.isfinite(Z)] == 0.0):
+            title += " ≡ 0 (structural zero)" if np.any(raw[np.isfinite(raw)] != 0) else " ≡ 0"
         if log:
             Z = np.log10(np.where(Z > 0, Z, np.nan))
         if len(tmap.axes) == 1:
@@ -71,7 +78,8 @@ def heatmaps(tmap: TorqueMap, name: str, path: str | Path, scale: float = 1.0, u
         ax.set_title(title, fontsize=8)
     for p in range(len(panels), nrow * ncol):
         axs[p // ncol, p % ncol].axis("off")
-    fig.suptitle(f"{tmap.system}: {a.description} (blank: unreachable or outside limits)", fontsize=9)
+    fig.suptitle(textwrap.fill(f"{tmap.system}: {a.description} (blank: unreachable or outside limits)",
+                               width=int(14 * 4.3 * ncol)), fontsize=9)
     fig.tight_layout()
     savefig_atomic(fig, path, dpi=110)
     plt.close(fig)
