@@ -281,8 +281,7 @@ def test_signature_panels_name_channel_and_effect(effect):
     ctx, res = _signature_inputs()
     fig = signature_figure(effect, ["q", "tau"], ctx, res, {"q": "rad", "tau": "N m"},
                            {"input": "motor angle φ", "load": "spring torque"})
-    unitless = () if features_of(effect)[0] != "input_lag" else ("normalized cross-correlation",)
-    data = check_figure(fig, unitless)
+    data = check_figure(fig)
     titles = [a.get_title() for a in data]
     assert len(titles) == 2 and titles[0] != titles[1]
     for a, c in zip(data, ("q", "tau")):
@@ -354,3 +353,28 @@ def test_experiment_figures(tmp_path, saved):
     for f in files:
         check_figure(saved[f.name])
     assert saved["intervals.png"].axes[0].get_ylabel() == "predicted 95 % half-width [mm | N·m]"
+
+
+# ------------------------------------------------------------------ design figures
+def test_spring_sizing_figures(finger, tmp_path, saved):
+    from exo_opt.design.finger_spring import FingerSpringSizing
+    from exo_opt.design.hip_spring import HipSpringSizing
+
+    for prob in (FingerSpringSizing(finger), HipSpringSizing(objective="peak_power")):
+        res = prob.run()
+        assert res.status == "optimal"
+        for f in prob.figures(tmp_path / prob.kind, res.solution):
+            check_figure(saved[f.name])
+
+
+@pytest.mark.parametrize("axes", [{"torque_scale": [0.8, 1.2, 1.7]},
+                                  {"torque_scale": [0.8, 1.7], "bandwidth_floor": [2.0, 2.4]}])
+def test_design_sweep_figure(axes, tmp_path, saved):
+    from exo_opt.design.hip_spring import HipSpringSizing
+    from exo_opt.design.plots import sweep_figures
+    from exo_opt.design.sweep import RequirementSweep
+
+    fixed = {} if "bandwidth_floor" in axes else {"bandwidth_floor": 2.4}
+    res = RequirementSweep(lambda: HipSpringSizing(objective="peak_power"), axes, fixed=fixed).run(progress=False)
+    (f,) = sweep_figures(res, tmp_path)
+    check_figure(saved[f.name])

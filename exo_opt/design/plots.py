@@ -97,7 +97,7 @@ def hip_spring_figures(problem, sol, out_dir: Path) -> list[Path]:
     for name, margin in ev["margins"].items():
         axs[1].plot(K, margin, label=name)
     axs[1].axhline(0, color="0.3", lw=0.8)
-    axs[1].set_ylabel("constraint g / scale (≤ 0 feasible)")
+    axs[1].set_ylabel("scaled constraint g (≤ 0 feasible) [-]")
     axs[1].set_ylim(-2, 2)
     axs[1].set_xscale("log")
     axs[1].set_xlabel("spring stiffness K [N·m/rad]")
@@ -213,8 +213,8 @@ def sweep_figures(result, out_dir: Path, max_panels: int = 4) -> list[Path]:
 
     def label(q):
         if q == "objective":
-            return f"objective [{nlp.objective_unit}]"
-        return f"{q} [{var_units[q]}]" if var_units.get(q) else q
+            return f"objective [{nlp.objective_unit or '-'}]"
+        return f"{q} [{var_units.get(q) or '-'}]"
 
     if len(names) == 1:
         x, xu = _display(result.axes[names[0]], units[names[0]])
@@ -233,7 +233,7 @@ def sweep_figures(result, out_dir: Path, max_panels: int = 4) -> list[Path]:
         if handles:
             axs[0, 0].legend(handles=handles, fontsize=7, loc="best")
         axs[0, 0].set_title(f"{nlp.name}: {nlp.objective_description}", fontsize=8)
-        axs[-1, 0].set_xlabel(f"{names[0]} [{xu}]" if xu else names[0])
+        axs[-1, 0].set_xlabel(f"{names[0]} [{xu or '-'}]")
     else:
         sel = (slice(None), slice(None)) + (0,) * (len(names) - 2)
         x, xu = _display(result.axes[names[0]], units[names[0]])
@@ -251,8 +251,8 @@ def sweep_figures(result, out_dir: Path, max_panels: int = 4) -> list[Path]:
             nc = np.argwhere(st2 == "not_converged")
             if len(nc):
                 a.plot(y[nc[:, 1]], x[nc[:, 0]], "x", color="0.4", ms=4)
-            a.set_xlabel(f"{names[1]} [{yu}]" if yu else names[1])
-            a.set_ylabel(f"{names[0]} [{xu}]" if xu else names[0])
+            a.set_xlabel(f"{names[1]} [{yu or '-'}]")
+            a.set_ylabel(f"{names[0]} [{xu or '-'}]")
             a.set_title(f"{q} (red: infeasible)", fontsize=9)
         for a in axs.ravel()[len(shown):]:
             a.set_visible(False)

@@ -196,7 +196,7 @@ def signature_figure(name: str, channels: list[str], ctx: dict, res: dict, chann
             ax.plot(est.lags_s * 1e3, est.xcorr, color="tab:blue")
             ax.axvline(est.lag_s * 1e3, color="tab:red", label=f"peak at {est.lag_s * 1e3:.2f} ms")
             ax.set_xlabel("lag of measurement behind model [ms]")
-            ax.set_ylabel(f"{c}: normalized cross-correlation")
+            ax.set_ylabel(f"{c}: normalized cross-correlation [-]")
             ax.set_title(f"{c}: {name}, cross-correlation of model and measurement", fontsize=9)
             ax.legend(fontsize=7)
         elif f == "channel_mean":
