@@ -378,3 +378,17 @@ def test_design_sweep_figure(axes, tmp_path, saved):
     res = RequirementSweep(lambda: HipSpringSizing(objective="peak_power"), axes, fixed=fixed).run(progress=False)
     (f,) = sweep_figures(res, tmp_path)
     check_figure(saved[f.name])
+
+
+# ------------------------------------------------------------------ actuator identification figures
+@pytest.mark.parametrize("name", ["hip_spring_stiffness", "sea_torque_estimation", "sea_backlash"])
+def test_actuator_identification_figures(name, tmp_path, saved):
+    from exo_opt.problems import RunOptions, load_problem
+
+    from conftest import PROBLEMS
+
+    res = load_problem(PROBLEMS / f"{name}.toml").run(RunOptions())
+    files = res.figures(tmp_path)
+    assert len(files) >= 3
+    for f in files:
+        check_figure(saved[f.name])

@@ -153,6 +153,7 @@ class SEATorqueModel(_SmoothPlayModel):
     name = "sea_torque_estimate"
     inputs = ["phi", "q"]
     outputs = ["tau"]
+    output_units = {"tau": "N m"}
     angle_inputs = ["phi", "q"]
 
     def __init__(self, actuator: BowdenSEA, eps: float = 0.0):
@@ -179,6 +180,7 @@ class SpringRateModel(MeasurementModel):
     name = "spring_rate"
     inputs = ["deflection"]
     outputs = ["torque"]
+    output_units = {"torque": "N m"}
 
     def __init__(self, nominal_stiffness: float = 1.0, torque_range: float = 1.0):
         """torque_range [N·m]: bound on |τ₀| (the largest measured |τ|; sets its scale)."""
@@ -206,6 +208,7 @@ class PlantFrequencyModel(MeasurementModel):
     name = "locked_output_plant"
     inputs = ["omega"]
     outputs = ["log_magnitude", "phase"]
+    output_units = {"log_magnitude": "-", "phase": "rad"}
 
     def __init__(self, plant, hold: float = 0.0):
         self.plant = plant
@@ -245,6 +248,7 @@ class PlantTimeModel(MeasurementModel):
     name = "locked_output_plant_time"
     inputs = ["u"]
     outputs = ["tau"]
+    output_units = {"tau": "N m"}
     pointwise = False
     symbol = "MX"
     expandable = False
