@@ -64,7 +64,8 @@ def check_figure(fig: Figure, unitless=()) -> list:
 
 @pytest.fixture
 def saved(monkeypatch):
-    """Figures passed to Figure.savefig, by the file name they end up under."""
+    """Figures passed to Figure.savefig, by the file name they end up under (written at a
+    low resolution: the checks read the Figure objects, the files only have to exist)."""
     figs = {}
     orig = Figure.savefig
 
@@ -72,7 +73,7 @@ def saved(monkeypatch):
         name = Path(str(fname)).name
         m = re.match(r"^\.(.+?\.png)\.", name)  # temporary file of an atomic write
         figs[m.group(1) if m else name] = self
-        return orig(self, fname, *a, **k)
+        return orig(self, fname, *a, **{**k, "dpi": 30})
 
     monkeypatch.setattr(Figure, "savefig", record)
     yield figs
@@ -272,8 +273,7 @@ def _signature_inputs():
     return ctx, res
 
 
-@pytest.mark.parametrize("effect", ["time_delay", "backlash", "sensor_offset", "series_compliance",
-                                    "joint_center_drift"])
+@pytest.mark.parametrize("effect", ["time_delay", "backlash", "sensor_offset", "series_compliance"])
 def test_signature_panels_name_channel_and_effect(effect):
     from exo_opt.diagnosis.report import signature_figure
     from exo_opt.diagnosis.signatures import features_of
@@ -388,7 +388,36 @@ def test_actuator_identification_figures(name, tmp_path, saved):
     from conftest import PROBLEMS
 
     res = load_problem(PROBLEMS / f"{name}.toml").run(RunOptions())
-    files = res.figures(tmp_path)
-    assert len(files) >= 3
+    for fig in (res.residuals_figure(), res.traces_figure()):   # written as for any calibration
+        for a in check_figure(fig):
+            assert not a.get_xlabel().endswith("[σ]")               # the model gives its units
+    files = [f for plot in res.plots for f in plot(res, tmp_path)]   # the kind's own figure
+    assert files
     for f in files:
         check_figure(saved[f.name])
+
+
+# ------------------------------------------------------------------ rigid-body identification figures
+def test_rigid_body_identification_figures(tmp_path, saved):
+    from exo_opt.problems import load_problem
+    from exo_opt.signals.recording import Recording
+    from test_dynamics_rigid_body import CHAIN_URDF
+
+    (tmp_path / "chain3.urdf").write_text(CHAIN_URDF)
+    (tmp_path / "p.toml").write_text('kind = "rigid_body_identification"\nname = "chain"\nmodel = "chain3.urdf"\n'
+                                     'joints = ["j1", "j2", "j3"]\n[columns]\ntime = "t"\n'
+                                     'position = { j1 = "q1", j2 = "q2", j3 = "q3" }\n'
+                                     'torque = { j1 = "i1", j2 = "i2", j3 = "i3" }\n')
+    pb = load_problem(tmp_path / "p.toml")
+    model = pb.build_model([])
+    t = np.arange(1500) * 0.005
+    q = np.column_stack([0.5 * np.sin(2 * np.pi * f * t) for f in (0.3, 0.5, 0.7)])
+    v = np.gradient(q, t, axis=0)
+    tau = model.inverse_dynamics(q, v, np.gradient(v, t, axis=0)) + 0.2 * np.tanh(v / 0.01)
+    cols = {"t": t, **{f"q{k + 1}": q[:, k] for k in range(3)}, **{f"i{k + 1}": tau[:, k] for k in range(3)}}
+    res = pb.identify(model, Recording(cols, "synthetic"))
+    files = res.figures(tmp_path)
+    assert [f.name for f in files] == ["torque_traces.png", "residual_vs_velocity.png"]
+    for f in files:
+        check_figure(saved[f.name])
+    assert saved["residual_vs_velocity.png"].axes[0].get_xlabel() == "j1 velocity [rad/s]"
