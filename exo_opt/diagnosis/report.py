@@ -127,7 +127,6 @@ def figures(d: Diagnosis, out_dir: str | Path) -> list[Path]:
     plt.close(fig)
     paths.append(p)
     for name in d.final.names:
-        base = d.final.names[: d.final.names.index(name)]
         p = out / f"signature_{name}.png"
         _signature_figure(d, name, p, plt)
         paths.append(p)
