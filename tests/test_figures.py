@@ -329,7 +329,8 @@ def test_torque_map_heatmaps_1d_and_2d(tmp_path, saved):
 
 
 def test_control_panels_and_bode(tmp_path, saved):
-    from exo_opt.control.bandwidth import FrequencyResponse, plot_bode
+    from exo_opt.control.bandwidth import plot_bode
+    from exo_opt.signals.metrics import FrequencyResponse
     from exo_opt.control.report import plot_panels
 
     t = np.linspace(0, 1, 50)
@@ -339,7 +340,7 @@ def test_control_panels_and_bode(tmp_path, saved):
     assert [a.get_ylabel() for a in data] == ["joint torque [N m]", "motor angle [deg]"]
     f = np.geomspace(0.1, 50, 40)
     H = 1.0 / (1 + 1j * f / 5.0)
-    check_figure(saved[Path(plot_bode(tmp_path / "bode.png", {"loop": FrequencyResponse(f, H)}, "bode")).name])
+    check_figure(saved[Path(plot_bode(tmp_path / "bode.png", {"loop": FrequencyResponse(f, H, (0.1, 50.0))}, "bode")).name])
 
 
 def test_experiment_figures(tmp_path, saved):
