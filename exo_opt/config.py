@@ -96,7 +96,7 @@ def parse_unit(text: str) -> tuple[float, tuple[int, ...]]:
 
     Raises ValueError when a factor is not a known unit.
     """
-    text = text.strip().replace("·", "*").replace(" ", "*").replace("N*m", "Nm")
+    text = re.sub(r"N\*m(?![A-Za-z])", "Nm", text.strip().replace("·", "*").replace(" ", "*"))
     if not text or text == "1":
         return 1.0, (0, 0, 0, 0, 0)
     factor, dim = 1.0, [0, 0, 0, 0, 0]

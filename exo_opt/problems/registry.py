@@ -46,6 +46,7 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("hip_sea_control", "exo_opt.control.problems.hip_sea_control", ("closed-loop", "codegen")),
     Kind("cable_tension", "exo_opt.control.problems.cable_tension", ("closed-loop", "codegen")),
     Kind("hip_gait_assistance", "exo_opt.control.hip_gait_problem", ("closed-loop", "codegen")),
+    Kind("exofing_dynamics", "exo_opt.dynamics.exofing_problem", ("closed-loop",)),
     Kind("finger_torque_map", "exo_opt.torque_map.problems.finger_torque_map", ("torque-map",)),
     Kind("cable_torque_map", "exo_opt.torque_map.problems.cable_torque_map", ("torque-map",)),
 )}
