@@ -59,7 +59,7 @@ UNITS = {"peak_motor_torque": "N·m", "peak_motor_power": "W", "deflection_trans
 class SimulationSettings:
     """dt: sampling of the reported series [s]; method: ``solve_ivp`` method; rtol, atol;
     baumgarte: α [1/s]; damping_scales: factors on the PIP/DIP damping for the sensitivity;
-    sensitivity_cycles: cycles simulated for each factor."""
+    sensitivity_cycles: cycles simulated for each factor other than 1 (×1 is the main run)."""
 
     dt: float = 2e-3
     method: str = "BDF"
@@ -186,7 +186,7 @@ class ExoFingDynamics:
         sens = {}
         one = replace(self.motion, cycles=self.settings.sensitivity_cycles)
         for f in self.settings.damping_scales:
-            r = strap if (f == 1.0 and one.cycles == self.motion.cycles and dur is None) else \
+            r = strap if f == 1.0 else \
                 self.simulate(sysm, damping_scale=f, motion=one, rigid_system=rsys,
                               duration=None if dur is None else min(dur, one.duration))
             sens[f"{f:g}"] = {"pip_dip_damping": f * self.finger.damping, **peaks(r)}
@@ -241,10 +241,12 @@ class ExoFingDynamics:
         t, pw, rg = r["peak_motor_torque"], r["peak_motor_power"], r["rigid_attachment"]
         qs = r["quasi_static"]
         s = r["straps"]
-        e_t = max(row["peak_deflection"] for row in s.get("e_loop", []) if row["kind"] == "translation") \
-            if "e_loop" in s else float("nan")
-        c_r = max((row["peak_deflection"] for row in s.get("c_prism", []) if row["kind"] == "rotation"), default=0.0)
-        f_max = max(row.get("peak_force", 0.0) for rows in s.values() for row in rows if row["kind"] == "translation")
+        t_max = max((row["peak_deflection"] for rows in s.values() for row in rows if row["kind"] == "translation"),
+                    default=0.0)
+        r_max = max((row["peak_deflection"] for rows in s.values() for row in rows if row["kind"] == "rotation"),
+                    default=0.0)
+        f_max = max((row.get("peak_force", 0.0) for rows in s.values() for row in rows if row["kind"] == "translation"),
+                    default=0.0)
         ld = qs["link_design"]
         sens = r["finger_damping_sensitivity"]
         lines = [
@@ -254,8 +256,8 @@ class ExoFingDynamics:
             f"δ {t['delta']:.3g} N·m, β {t['beta']:.3g} N·m (seed ≈ 1.2 N·m); peak power in flexion δ "
             f"{pw['flexion']['delta']:.3g} W, β {pw['flexion']['beta']:.3g} W, total {pw['flexion']['total']:.3g} W "
             f"(seed 1.5 W + 2 W = 3.5 W), in extension total {pw['extension']['total']:.3g} W (seed ≈ 1 W); "
-            f"strap deflection up to {1e3 * e_t:.3g} mm at E and {np.degrees(c_r):.3g}° at C, strap force up to "
-            f"{f_max:.3g} N; rigid attachment: δ {rg['peak_motor_torque']['delta']:.3g} N·m, β "
+            f"strap deflection up to {1e3 * t_max:.3g} mm ({np.degrees(r_max):.3g}° in rotation at the distal strap), "
+            f"strap force up to {f_max:.3g} N; rigid attachment: δ {rg['peak_motor_torque']['delta']:.3g} N·m, β "
             f"{rg['peak_motor_torque']['beta']:.3g} N·m, flexion power {rg['peak_motor_power']['flexion']['total']:.3g} W; "
             f"quasi-static on the same motion: δ {qs['seed_motion']['peak_motor_torque']['delta']:.3g} N·m, β "
             f"{qs['seed_motion']['peak_motor_torque']['beta']:.3g} N·m"

@@ -1,0 +1,142 @@
+"""ExoFing multibody dynamics (exo_opt.dynamics.constrained / exofing / exofing_problem).
+
+The closed-chain dynamics are checked against independent paths: Pinocchio's own constraint
+dynamics (pin.constraintDynamics), energy conservation without damping, the quasi-static
+statics (exo_opt.model.statics, virtual work) at slow motion, and the force balance of the
+finger at rest for the straps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from exo_opt.dynamics.constrained import ConstrainedDynamics, JointSpringDamper, pinocchio_accelerations
+from exo_opt.dynamics.exofing import (FingerJoints, Materials, Straps, apply_materials, closed_start, quasi_static,
+                                      simulate, strapped_guess)
+from exo_opt.dynamics.motion import OpenCloseCycles
+from exo_opt.model.system import System
+
+from conftest import URDF
+
+MOTORS = ["delta", "beta"]
+SEED_MOTION = OpenCloseCycles(tuple(np.radians([54.0, 19.4])), tuple(np.radians([34.5, 3.4])), 1.2, cycles=1)
+
+
+@pytest.fixture(scope="module")
+def rigid():
+    s = System.from_urdf(URDF / "exofing.urdf")
+    apply_materials(s, Materials())
+    return s
+
+
+@pytest.fixture(scope="module")
+def strapped():
+    s = System.from_urdf(URDF / "exofing_strapped.urdf")
+    apply_materials(s, Materials())
+    return s
+
+
+def _strap_dyn(strapped, damping=1.0):
+    return ConstrainedDynamics(strapped, Straps().closures(strapped), FingerJoints().elements(damping), MOTORS)
+
+
+def test_masses_from_geometry(rigid):
+    """PLA bars: m = ρ L w t; D0-D is 32 mm × 6 mm × 4 mm at 1240 kg/m³ = 0.952 g."""
+    m = apply_materials(rigid, Materials())
+    assert m["crank_d0d"]["mass_kg"] == pytest.approx(1240 * 0.032 * 0.006 * 0.004, rel=1e-12)
+    assert 0.005 < m["pla_total_kg"] < 0.05          # the seed's whole PLA structure weighs 50 g
+    # proximal phalanx: cylinder 43 mm × Ø18 mm of 1100 kg/m³ plus the rocker bar E-A2 (38 mm)
+    cyl = 1100 * np.pi * 0.018 ** 2 / 4 * 0.043
+    assert m["proximal"]["mass_kg"] == pytest.approx(cyl + 1240 * 0.038016 * 0.006 * 0.004, rel=1e-4)
+
+
+def test_kkt_dynamics_agree_with_pinocchio_constraint_dynamics(strapped):
+    """Same model, same state, same torques: the project's KKT accelerations and
+    pin.constraintDynamics (rigid loops e_loop, b_loop as 3D point constraints) agree."""
+    dyn = _strap_dyn(strapped)
+    rs = System.from_urdf(URDF / "exofing.urdf")
+    q = strapped_guess(rs, strapped, closed_start(rs, SEED_MOTION))
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        v = rng.normal(scale=0.5, size=strapped.nq)
+        st = dyn.evaluate(q, v, (q[dyn.i_pre], v[dyn.i_pre], rng.normal(size=2)))
+        tau = np.zeros(strapped.nq)
+        tau[dyn.i_pre] = st.motor
+        a_pin = pinocchio_accelerations(dyn, q, v, tau)
+        scale = np.max(np.abs(st.a))
+        assert np.max(np.abs(a_pin - st.a)) < 1e-5 * scale
+        # a wrong motor torque is seen by Pinocchio
+        tau[dyn.i_pre] += 0.05
+        assert np.max(np.abs(pinocchio_accelerations(dyn, q, v, tau) - st.a)) > 1e-3 * scale
+
+
+def test_energy_is_conserved_without_damping_and_drift_is_bounded(rigid):
+    """Free motion (no prescribed input) of the rigid-attachment model with undamped PIP/DIP
+    springs: E = ½vᵀMv + ½kθ² stays constant while the kinetic energy changes."""
+    from scipy.integrate import solve_ivp
+
+    k = FingerJoints().stiffness
+    dyn = ConstrainedDynamics(rigid, {}, [JointSpringDamper("pip", k), JointSpringDamper("dip", k)], [], 200.0)
+    q0 = closed_start(rigid, SEED_MOTION)
+    n = rigid.nq
+    rhs = lambda t, y: np.concatenate([y[n:], dyn.evaluate(y[:n], y[n:]).a])  # noqa: E731
+    sol = solve_ivp(rhs, (0.0, 0.04), np.concatenate([q0, np.zeros(n)]), method="DOP853", rtol=1e-10, atol=1e-12,
+                    t_eval=np.linspace(0, 0.04, 21))
+    assert sol.success
+    states = [dyn.evaluate(y[:n], y[n:]) for y in sol.y.T]
+    E = np.array([s.energy for s in states])
+    M = [pin.crba(rigid.model, dyn.data, y[:n]) for y in sol.y.T]
+    ke = np.array([0.5 * y[n:] @ (np.triu(Mk) + np.triu(Mk, 1).T) @ y[n:] for y, Mk in zip(sol.y.T, M)])
+    assert ke.max() > 1e-3 * abs(E[0])                    # the finger springs set it moving
+    assert np.max(np.abs(E - E[0])) < 1e-6 * abs(E[0])
+    assert max(s.residual for s in states) < 1e-9        # closure drift bounded (Baumgarte)
+
+
+def test_slow_motion_matches_quasi_static_statics(rigid):
+    """At 0.01 rad/s the rigid-attachment motor torques equal the virtual-work statics
+    (exo_opt.model.statics) on the same closed configurations; at the seed's 1.2 rad/s they
+    do not (inertia and damping)."""
+    fj = FingerJoints()
+    slow = OpenCloseCycles(SEED_MOTION.start, SEED_MOTION.end, 0.01, blend=0.5, dwell=0.0, cycles=1, lead_in=0.0)
+    dyn = ConstrainedDynamics(rigid, {}, fj.elements(), MOTORS)
+    t = np.linspace(0.0, slow.stroke, 7)
+    run = simulate(dyn, slow, dt=slow.stroke / 6, duration=slow.stroke, interface=("e_loop", "c_prism"))
+    qs = quasi_static(rigid, slow, fj, run.t)
+    assert len(run.t) == len(t)
+    assert np.max(np.abs(run.motor - qs.motor)) < 2e-4
+    fast = simulate(dyn, SEED_MOTION, dt=0.02, duration=0.2)
+    qf = quasi_static(rigid, SEED_MOTION, fj, fast.t)
+    assert np.max(np.abs(fast.motor - qf.motor)) > 2e-3
+    assert np.max(np.abs(run.deflection["e_loop"])) < 1e-9      # rigid attachment: no deflection
+
+
+def test_strap_deflection_is_force_over_k_and_balances_the_finger(strapped):
+    """At rest at the start of the motion (static equilibrium of the strapped model): the
+    straps' generalized forces on MCP, PIP and DIP balance the finger springs (kθ), and each
+    strap's stretch measured from the world positions of its two frames is |f|/K."""
+    dyn = _strap_dyn(strapped)
+    rs = System.from_urdf(URDF / "exofing.urdf")
+    q = dyn.static_equilibrium(strapped_guess(rs, strapped, closed_start(rs, SEED_MOTION)),
+                               np.asarray(SEED_MOTION.start))
+    st = dyn.evaluate(q, np.zeros(strapped.nq), SEED_MOTION(0.0))
+    K = Straps().stiffness
+    data = strapped.model.createData()
+    pin.framesForwardKinematics(strapped.model, data, q)
+    for lp in strapped.loops:
+        if lp.name not in st.compliant_force:
+            continue
+        gap = np.linalg.norm(data.oMf[lp.frame2].translation - data.oMf[lp.frame1].translation)
+        f = st.compliant_force[lp.name]
+        ft = np.linalg.norm([f[j] for j, row in enumerate(lp.rows) if row.startswith("t")])
+        assert gap == pytest.approx(ft / K, rel=1e-6, abs=1e-12)
+        assert 1e-7 < gap < 1e-3                                # µm-scale with 1000 N/mm
+    # finger equilibrium: the straps' generalized forces −J_lᵀ f on MCP, PIP, DIP = (0, kθ_pip, kθ_dip)
+    _, J = strapped.loop_residual_and_jacobian(q)
+    f = np.concatenate([st.compliant_force[lp.name] for lp in strapped.loops if lp.name in st.compliant_force])
+    Q_strap = -J[dyn.rows_comp].T @ f
+    i_f = strapped.indices(["mcp", "pip", "dip"])
+    k = FingerJoints().stiffness
+    spring = np.array([0.0, k * q[i_f[1]], k * q[i_f[2]]])
+    assert np.max(np.abs(Q_strap[i_f] - spring)) < 1e-5 * np.max(np.abs(spring))
+    assert np.max(np.abs(spring)) > 0.1                          # the springs are loaded (N·m)
