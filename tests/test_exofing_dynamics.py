@@ -1,7 +1,7 @@
 """ExoFing multibody dynamics (exo_opt.dynamics.constrained / exofing / exofing_problem).
 
 The closed-chain dynamics are checked against independent paths: Pinocchio's own constraint
-dynamics (pin.constraintDynamics), energy conservation without damping, the quasi-static
+dynamics (pin.constraintDynamics), the power balance without damping, the quasi-static
 statics (exo_opt.model.statics, virtual work) at slow motion, and the force balance of the
 finger at rest for the straps."""
 
@@ -71,26 +71,21 @@ def test_kkt_dynamics_agree_with_pinocchio_constraint_dynamics(strapped):
         assert np.max(np.abs(pinocchio_accelerations(dyn, q, v, tau) - st.a)) > 1e-3 * scale
 
 
-def test_energy_is_conserved_without_damping_and_drift_is_bounded(rigid):
-    """Free motion (no prescribed input) of the rigid-attachment model with undamped PIP/DIP
-    springs: E = ½vᵀMv + ½kθ² stays constant while the kinetic energy changes."""
-    from scipy.integrate import solve_ivp
-
+def test_motor_work_equals_energy_change_without_damping(rigid):
+    """Power balance without damping on the rigid-attachment model driven through the seed's
+    flexion: the motor work ∫(τ_δ δ̇ + τ_β β̇) dt (τ the KKT multipliers) equals the change of
+    E = ½vᵀMv + ½kθ² (CRBA and the springs), and the loops stay closed."""
     k = FingerJoints().stiffness
-    dyn = ConstrainedDynamics(rigid, {}, [JointSpringDamper("pip", k), JointSpringDamper("dip", k)], [], 200.0)
-    q0 = closed_start(rigid, SEED_MOTION)
-    n = rigid.nq
-    rhs = lambda t, y: np.concatenate([y[n:], dyn.evaluate(y[:n], y[n:]).a])  # noqa: E731
-    sol = solve_ivp(rhs, (0.0, 0.04), np.concatenate([q0, np.zeros(n)]), method="DOP853", rtol=1e-10, atol=1e-12,
-                    t_eval=np.linspace(0, 0.04, 21))
-    assert sol.success
-    states = [dyn.evaluate(y[:n], y[n:]) for y in sol.y.T]
-    E = np.array([s.energy for s in states])
-    M = [pin.crba(rigid.model, dyn.data, y[:n]) for y in sol.y.T]
-    ke = np.array([0.5 * y[n:] @ (np.triu(Mk) + np.triu(Mk, 1).T) @ y[n:] for y, Mk in zip(sol.y.T, M)])
-    assert ke.max() > 1e-3 * abs(E[0])                    # the finger springs set it moving
-    assert np.max(np.abs(E - E[0])) < 1e-6 * abs(E[0])
-    assert max(s.residual for s in states) < 1e-9        # closure drift bounded (Baumgarte)
+    dyn = ConstrainedDynamics(rigid, {}, [JointSpringDamper("pip", k), JointSpringDamper("dip", k)], MOTORS)
+    run = simulate(dyn, SEED_MOTION, dt=5e-4, duration=0.2, interface=("e_loop", "c_prism"))
+    P = run.power.sum(axis=1)
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (P[1:] + P[:-1]) * np.diff(run.t))])
+    dE = run.energy - run.energy[0]
+    scale = np.trapezoid(np.abs(P), run.t)
+    assert scale > 1e-3                                   # J: the motors do work
+    assert np.max(np.abs(work - dE)) < 2e-3 * scale
+    assert np.max(np.abs(dE)) > 0.1 * scale               # the energy does change
+    assert np.max(run.residual) < 1e-9                    # [m]
 
 
 def test_slow_motion_matches_quasi_static_statics(rigid):
