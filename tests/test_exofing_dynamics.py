@@ -135,3 +135,41 @@ def test_strap_deflection_is_force_over_k_and_balances_the_finger(strapped):
     spring = np.array([0.0, k * q[i_f[1]], k * q[i_f[2]]])
     assert np.max(np.abs(Q_strap[i_f] - spring)) < 1e-5 * np.max(np.abs(spring))
     assert np.max(np.abs(spring)) > 0.1                          # the springs are loaded (N·m)
+
+
+def test_rigid_attachment_has_no_strap_deflection_and_different_torques(rigid, strapped):
+    """The first 0.1 s of the seed's motion with straps and with the rigid attachment: the
+    rigid model's finger–device loops stay closed, the straps stretch by µm, and the motor
+    torques differ (the straps change the finger posture)."""
+    from exo_opt.dynamics.exofing_problem import RIGID_INTERFACE
+
+    dyn_r = ConstrainedDynamics(rigid, {}, FingerJoints().elements(), MOTORS)
+    r = simulate(dyn_r, SEED_MOTION, dt=0.01, duration=0.1, interface=RIGID_INTERFACE)
+    q_guess = strapped_guess(rigid, strapped, closed_start(rigid, SEED_MOTION))
+    s = simulate(_strap_dyn(strapped), SEED_MOTION, dt=0.01, duration=0.1, interface=Straps().loops, q_guess=q_guess)
+    assert max(np.max(np.abs(d)) for d in r.deflection.values()) < 1e-9
+    stretch = max(np.max(np.abs(d[:, 0])) for d in s.deflection.values())
+    assert 1e-6 < stretch < 1e-3                                        # m
+    assert np.max(np.abs(s.motor - r.motor)) > 5e-3                     # N·m
+    assert np.max(np.abs(s.motor - r.motor)) < 0.3
+
+
+def test_seed_power_reproduced_peak_torque_missed(rigid):
+    """Seed comparison on one flexion of the rigid-attachment model (the strapped run of the
+    problem file gives 3.30 W and 1.80 N·m; docs/dynamics.md). The total flexion power
+    |P₁| + |P₂| is compared with the seed's 3.5 W (±20 %: the seed's value passes, 2 W or 5 W
+    would not). The peak torque does NOT reproduce the seed's ≈ 1.2 N·m: the model gives
+    1.73 N·m (rigid) — quasi-static 1.66 N·m — because the geometry values the seed does not
+    print were reconstructed from its kinematics, not its torques, and the peak sits 0.5° from
+    the reconstructed four-bar-1 toggle; this pins what the model gives."""
+    from exo_opt.dynamics.exofing_problem import peaks
+
+    dyn = ConstrainedDynamics(rigid, {}, FingerJoints().elements(), MOTORS)
+    end = SEED_MOTION.lead_in + SEED_MOTION.stroke + 0.5 * SEED_MOTION.dwell
+    run = simulate(dyn, SEED_MOTION, dt=2e-3, duration=end)
+    p = peaks(run)
+    total = p["peak_motor_power"]["flexion"]["total"]
+    assert 0.8 * 3.5 <= total <= 1.2 * 3.5                              # W, seed 3.5 W
+    assert total == pytest.approx(3.22, abs=0.05)
+    tau = max(p["peak_motor_torque"].values())
+    assert tau == pytest.approx(1.73, abs=0.03)                         # N·m (seed ≈ 1.2: missed)

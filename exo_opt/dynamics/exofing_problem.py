@@ -76,17 +76,22 @@ def peaks(run: Run) -> dict:
     |P_δ| + |P_β| (a servo braking a load draws current as well: no regeneration), and the
     peak of the signed sum P_δ + P_β."""
     out = {"peak_motor_torque": {m: float(np.max(np.abs(run.motor[:, i]))) for i, m in enumerate(MOTORS)},
-           "peak_motor_power": {}, "peak_signed_power": {}}
+           "peak_motor_power": {}, "peak_signed_power": {}, "peak_motor_torque_by_phase": {}}
+    none = {m: None for m in (*MOTORS, "total")}
     for name, ph in (("flexion", 1), ("extension", -1)):
         k = run.phase == ph
+        if not np.any(k):                     # a run shorter than one stroke of this phase
+            out["peak_motor_power"][name] = dict(none)
+            out["peak_signed_power"][name] = dict(none)
+            out["peak_motor_torque_by_phase"][name] = {m: None for m in MOTORS}
+            continue
         P = run.power[k]
         out["peak_motor_power"][name] = {**{m: float(np.max(np.abs(P[:, i]))) for i, m in enumerate(MOTORS)},
                                          "total": float(np.max(np.abs(P).sum(axis=1)))}
         out["peak_signed_power"][name] = {**{m: float(np.max(P[:, i])) for i, m in enumerate(MOTORS)},
                                           "total": float(np.max(P.sum(axis=1)))}
-    out["peak_motor_torque_by_phase"] = {
-        name: {m: float(np.max(np.abs(run.motor[run.phase == ph, i]))) for i, m in enumerate(MOTORS)}
-        for name, ph in (("flexion", 1), ("extension", -1))}
+        out["peak_motor_torque_by_phase"][name] = {m: float(np.max(np.abs(run.motor[k, i])))
+                                                   for i, m in enumerate(MOTORS)}
     return out
 
 
