@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from exo_opt.data import bundled
 from exo_opt.dynamics.constrained import ConstrainedDynamics, JointSpringDamper, pinocchio_accelerations
 from exo_opt.dynamics.exofing import (FingerJoints, Materials, Straps, apply_materials, closed_start, quasi_static,
                                       simulate, strapped_guess)
@@ -32,7 +33,7 @@ def rigid():
 
 @pytest.fixture(scope="module")
 def strapped():
-    s = System.from_urdf(URDF / "exofing_strapped.urdf")
+    s = System.from_urdf(bundled("dynamics_models/exofing_strapped.urdf"))
     apply_materials(s, Materials())
     return s
 

@@ -1,4 +1,5 @@
-"""Files shipped with the package: models (``urdf/``), problem files (``problems/``) and
+"""Files shipped with the package: models (``urdf/``; ``dynamics_models/`` for models whose extra
+loops are spring couplings and do not close kinematically), problem files (``problems/``) and
 small recordings made by the project's own simulators (``recordings/``), used by the demo,
 the README tour, the bench and the regression goldens. In a source checkout the folders
 ``urdf/`` and ``problems/`` at the repository root are these same files.

@@ -5,7 +5,7 @@ Problem file keys (quantities may carry units: ``"54deg"``, ``"1000N/mm"``, ``"5
 
     kind = "exofing_dynamics"
     model = "../urdf/exofing.urdf"                # rigid attachment (the finger closes the loops)
-    strapped_model = "../urdf/exofing_strapped.urdf"  # finger strapped to rocker and thimble
+    strapped_model = "../dynamics_models/exofing_strapped.urdf"  # finger strapped to rocker and thimble
     link_design = "exofing_link_design.toml"     # quasi-static link design shown side by side ("" : none)
     [motion]      start, end (δ, β), speed (of δ), blend, dwell, lead_in, cycles
     [materials]   pla_density, bar_width, bar_thickness, motor2_mass, tissue_density, phalanx_diameters
@@ -323,7 +323,7 @@ def load(path: Path, table: dict) -> ExoFingDynamics:
     where = str(path)
     check_keys(table, KEYS, where)
     model = resolve_relative(path, table.get("model", "../urdf/exofing.urdf"))
-    strapped = resolve_relative(path, table.get("strapped_model", "../urdf/exofing_strapped.urdf"))
+    strapped = resolve_relative(path, table.get("strapped_model", "../dynamics_models/exofing_strapped.urdf"))
     mt = table.get("motion", {})
     check_keys(mt, MOTION_KEYS, f"{where}: [motion]")
     motion = OpenCloseCycles(

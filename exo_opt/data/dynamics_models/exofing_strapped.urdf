@@ -14,9 +14,10 @@
     A-C as in exofing.urdf); the distal phalanx is strapped in it at A4: loop strap_a4
     (planar fixed coupling: 2 translation rows and the rotation row).
 
-  The strap loops are meant to be realised as spring-dampers (exo_opt.dynamics.constrained:
-  CompliantClosure); declared rigid they would over-constrain the finger. Use exofing.urdf for
-  the kinematics with a rigid attachment. Inertias are placeholders here: the dynamics sets
+  The strap loops are spring-dampers (exo_opt.dynamics.constrained: CompliantClosure), not
+  closures: declared rigid they would over-constrain the finger (11 rows for 8 DOF), which is why
+  this file is kept apart from urdf/ (where every model closes). Use urdf/exofing.urdf for the
+  kinematics with a rigid attachment. Inertias are placeholders here: the dynamics sets
   them from the geometry (exo_opt.dynamics.exofing).
 -->
 <robot name="exofing_strapped">
