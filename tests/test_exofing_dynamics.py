@@ -174,3 +174,24 @@ def test_seed_power_reproduced_peak_torque_missed(rigid):
     assert total == pytest.approx(3.22, abs=0.05)
     tau = max(p["peak_motor_torque"].values())
     assert tau == pytest.approx(1.73, abs=0.03)                         # N·m (seed ≈ 1.2: missed)
+
+
+def test_problem_file_reads_the_seed_values_and_refuses_bad_input(tmp_path):
+    from exo_opt.errors import ExoOptError
+    from exo_opt.problems import load_problem
+
+    from conftest import PROBLEMS
+
+    p = load_problem(PROBLEMS / "exofing_dynamics.toml", command="closed-loop")
+    assert p.straps.stiffness == pytest.approx(1e6) and p.straps.damping == pytest.approx(1e3)
+    assert p.finger.stiffness == pytest.approx(50e-3 * 180 / np.pi)
+    assert p.motion.speed == 1.2 and p.motion.cycles == 3
+    assert np.degrees(p.motion.start[0]) == pytest.approx(54.0) and np.degrees(p.motion.end[0]) == pytest.approx(34.5)
+    text = (PROBLEMS / "exofing_dynamics.toml").read_text().replace('"../', f'"{PROBLEMS.resolve().parent}/')
+    for bad, msg in (('stiffness = "1000N/mm"', "stifness"), ('stiffness = "1000N/mm"', "1000deg"),
+                     ('method = "BDF"', "Euler")):
+        f = tmp_path / "bad.toml"
+        new = bad.replace("stiffness", "stifness") if msg == "stifness" else bad.replace(bad.split('"')[1], msg)
+        f.write_text(text.replace(bad, new))
+        with pytest.raises(ExoOptError, match=msg):
+            load_problem(f, command="closed-loop")

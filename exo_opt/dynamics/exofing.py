@@ -208,7 +208,7 @@ def strapped_guess(rigid: System, strapped: System, q_rigid: np.ndarray) -> np.n
 
 def loop_rows(system: System, q: np.ndarray, loops) -> dict:
     """Residual rows r [m | -] of the named loops at each configuration of q (N×nq)."""
-    out, k, slices = {}, 0, {}
+    k, slices = 0, {}
     for lp in system.loops:
         slices[lp.name] = slice(k, k + lp.m)
         k += lp.m
