@@ -9,4 +9,10 @@ parameters and inertial/friction identification from joint-torque recordings.
 - :mod:`exo_opt.dynamics.identification`: plain weighted least squares on the base regressor
   and the physically consistent estimate (CasADi/IPOPT).
 - :mod:`exo_opt.dynamics.problem`: the ``rigid_body_identification`` problem kind.
+- :mod:`exo_opt.dynamics.constrained`: forward dynamics of models with loop joints (rigid and
+  compliant closures, prescribed inputs, Baumgarte-stabilized KKT system).
+- :mod:`exo_opt.dynamics.mass_properties`, :mod:`exo_opt.dynamics.motion`: inertias from
+  geometry, prescribed open-close motions.
+- :mod:`exo_opt.dynamics.exofing`, :mod:`exo_opt.dynamics.exofing_problem`: the ExoFing
+  multibody simulation with Velcro straps (``exofing_dynamics`` kind, ``exo-opt closed-loop``).
 """
