@@ -18,7 +18,8 @@ import pytest
 from exo_opt import effects as fx
 from exo_opt.diagnosis.rigid_body_problem import load
 from exo_opt.diagnosis.rigid_body_sim import Excitation, problem_table, simulate_recording
-from exo_opt.dynamics.closed_chain import ClosedChainModel, loop_constraints, rigid_body_model
+from exo_opt.dynamics.closed_chain import ClosedChainModel, rigid_body_model
+from exo_opt.dynamics.constrained import loop_constraints
 from exo_opt.dynamics.rigid_body import RigidBodyModel
 from exo_opt.errors import ModelError, UnknownName
 

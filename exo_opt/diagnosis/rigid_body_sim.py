@@ -58,7 +58,8 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
     noise σ: torque [N·m], position [rad], velocity [rad/s] (None: no velocity column)."""
     import pinocchio as pin
 
-    from exo_opt.dynamics.closed_chain import ClosedChainModel, loop_constraints, rigid_body_model
+    from exo_opt.dynamics.closed_chain import ClosedChainModel, rigid_body_model
+    from exo_opt.dynamics.constrained import loop_constraints
 
     rb = rigid_body_model(urdf, joints)
     loops = isinstance(rb, ClosedChainModel)

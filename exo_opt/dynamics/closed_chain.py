@@ -173,28 +173,6 @@ class ClosedChainModel(JointTorqueModel):
                 f"{len(self.system.loops)} loops, {self.n_bodies} moving bodies)")
 
 
-def loop_constraints(model: pin.Model, system) -> tuple:
-    """Pinocchio constraint models and data of a system's loop joints, for
-    ``pin.constraintDynamics``: each loop joint a 3D rigid constraint between its two frames
-    (the origins coincide; the joint's rotation stays free), with Baumgarte gains
-    K_p = 400 s⁻², K_d = 40 s⁻¹ pulling an integrated state's drift back. Returns
-    (models, datas); call ``pin.initConstraintDynamics(model, data, models, datas)`` once
-    before ``pin.constraintDynamics``."""
-    models = pin.StdVec_RigidConstraintModel()
-    for lp in system.loops:
-        f1, f2 = model.frames[lp.frame1], model.frames[lp.frame2]
-        c = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, f1.parentJoint, f1.placement,
-                                     f2.parentJoint, f2.placement, pin.ReferenceFrame.LOCAL)
-        bp = c.m_baumgarte_parameters
-        bp.Kp, bp.Kd = 400.0, 40.0
-        c.setBaumgarteCorrectorParameters(bp)
-        models.append(c)
-    datas = pin.StdVec_RigidConstraintData()
-    for c in models:
-        datas.append(c.createData())
-    return models, datas
-
-
 def rigid_body_model(urdf: str | Path, joints: list[str], gravity=(0.0, 0.0, -9.81)):
     """The dynamics model of a URDF on the joints ``joints``: a :class:`ClosedChainModel`
     when the file has ``<loop_joint>`` elements (``joints`` its independent coordinates), else
