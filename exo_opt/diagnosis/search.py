@@ -426,9 +426,12 @@ class Workflow:
                     accepted = (f, {c: ev})
                     close.extend(o for o, v in rivals.items() if v <= 10 * S.bic_margin and o not in close)
                     break
-            if accepted is None and len(significant) >= 2:
-                stage.note("fitting pairs")
-                accepted = self._try_pair(current, significant, {c: f for _, c, f, _ in fits}, history)
+            if accepted is None:
+                partners = self._masked_partners(current, significant, fits, testable, history)
+                if len(significant) >= 2 or partners:
+                    stage.note("fitting pairs")
+                    accepted = self._try_pair(current, significant, {c: f for _, c, f, _ in fits}, history,
+                                              partners)
             if accepted is None:
                 history.append({"step": "stop", "reason": "no candidate passed the evidence tests"})
                 break
@@ -515,16 +518,46 @@ class Workflow:
         ne = min(base.n_eff, new.n_eff)
         return new.bic(ne) - base.bic(ne)
 
-    def _try_pair(self, current: Fit, significant: list, singles: dict, history: list):
+    def _masked_partners(self, current: Fit, significant: list, fits: list, testable: list[str],
+                         history: list) -> list[tuple[float, str, str]]:
+        """Candidates masked at the current model by a significant one that failed alone: for
+        each of the top ``pair_top`` significant candidates c (its fit c added, not accepted),
+        every other testable candidate o is scored at that fit; o is c's partner when its
+        score is significant there (p < ``score_alpha``). Two effects that partly cancel (a
+        series compliance softens, a stiffening spring stiffens) show this way: the second
+        has no score at the current model, and a large one once the first is in. Returns
+        [(LM of o at c's fit, c, o)]."""
+        S = self.settings
+        sig = {c for _, c in significant}
+        out = []
+        for dbic, c, f, _ in sorted(fits, key=lambda x: -x[3])[: S.pair_top]:
+            for o in testable:
+                if o in sig or o in f.names:
+                    continue
+                lm, dof = self.fitter.score(f, o)
+                if stats.chi2.sf(lm, dof) < S.score_alpha:
+                    out.append((float(lm), c, o))
+        if out:
+            history.append({"step": "masked partners", "model": list(current.names),
+                            "partners": [{"with": c, "effect": o, "lm": lm} for lm, c, o in out]})
+        return out
+
+    def _try_pair(self, current: Fit, significant: list, singles: dict, history: list, partners=()):
         """Two effects added together, when neither passes alone (e.g. a compliance and a
         stiffening spring that partly cancel): the pairs of the top ``pair_top`` significant
-        candidates are fitted, the best by BIC must pass the evidence tests for each member
-        against the pair without it."""
+        candidates, and each of them with its masked partners (:meth:`_masked_partners`:
+        significant once it is in), are fitted; the best by BIC must pass the evidence tests
+        for each member against the pair without it."""
         S = self.settings
         names = [c for _, c in significant[: S.pair_top]]
         lms = {c: lm for lm, c in significant}
+        combos = list(itertools.combinations(names, 2))
+        for lm, c, o in partners:
+            lms.setdefault(o, lm)
+            if (c, o) not in combos and (o, c) not in combos:
+                combos.append((c, o))
         pairs = []
-        for a, b in itertools.combinations(names, 2):
+        for a, b in combos:
             f = self.fitter.fit(current.names + [a, b], current.theta, also_from=[a, b])
             self._remember(f)
             pairs.append((self._delta_bic(current, f), a, b, f))
