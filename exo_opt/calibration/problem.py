@@ -19,6 +19,7 @@ from which channels before any solver runs.
 
 from __future__ import annotations
 
+import copy
 import time
 import uuid
 import warnings
@@ -337,6 +338,24 @@ class CalibrationProblem:
                                 r_data])
         self._nlp = {"solver": solver, "lbx": lbx, "ubx": ubx, "ng": g.numel(), "N": N, "jac_builder": jac,
                      "rows": rows, "nz": Z.numel(), "projected": projected}
+
+    def with_data(self, data: Recording) -> "CalibrationProblem":
+        """The same problem on another recording with the same columns and length (e.g. a
+        simulated prediction of the same experiment): the NLP and its solver, built once by
+        :meth:`setup`, are shared — the data enter them as parameters — so no set-up is
+        repeated. The validation data follow the fit data when they were the same."""
+        if data.n != self.data.n:
+            raise DataError(f"{data.source}: {data.n} rows, the problem was set up for {self.data.n}")
+        other = copy.copy(self)
+        same = self.validation_data is self.data
+        other.data = data
+        if same:
+            other.validation_data = data
+        other.__dict__.pop("_prep", None)
+        other.__dict__.pop("_pred", None)
+        other.token = uuid.uuid4().hex
+        other._check_data(False)
+        return other
 
     def __getstate__(self):
         state = dict(self.__dict__)

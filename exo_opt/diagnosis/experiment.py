@@ -18,7 +18,10 @@ proposal maximises min over pairs of S_AB. Its claim is then checked the hard wa
 parameters are refitted to A's noise-free prediction of the proposed experiment (the
 calibration engine, every start the diagnosis uses); the χ² left, S*_AB ≤ S_AB, is what no
 choice of B's parameters can remove. The experiment separates when S*_AB ≥ the margin m
-for every pair.
+for every pair. Any θ_B bounds S*_AB from above, so B is refitted first on the screened
+seconds of the experiment and its χ² over the whole is the bound S⁺_AB; only a bound at
+or above m (a claim that the pair separates) is refitted over the whole experiment
+(:class:`Refits`); a pair is inseparable once one direction is below m.
 
 **Outside the bench.** When no allowed experiment separates, the same search runs with
 the limits widened (amplitude and rate × ``outside_factor``, bounded by what the plant can
@@ -130,14 +133,63 @@ def _separation(pa: dict, pb: dict, sigma: dict) -> float:
     return float(sum(np.sum(((pa[c] - pb[c]) / sigma[c]) ** 2) for c in sigma))
 
 
-def refit_separation(plant: Plant, rec: Recording, a: Fit, b: Fit, sigma: dict, settings: FitSettings) -> float:
+class Refits:
+    """Refits of alternatives to each other's predictions on one experiment's inputs ``rec``.
+
+    Every prediction of the same experiment has the same inputs, hence the same fitting rows
+    and smooth chains; the engine problem of an effect set is set up once and moved from one
+    prediction to the next (:meth:`~exo_opt.diagnosis.fitting.Fitter.with_recording`), so
+    the refits of B to A and of A to B share their set-up.
+
+    **Short first.** S*_AB = min_θB χ²(θ_B) over the whole experiment, so the χ² of *any*
+    θ_B bounds it from above. With ``short`` (the experiment's first seconds, a few periods
+    of the steady state: :func:`screen_duration`), B is first refitted there, where the
+    set-up costs a fraction, and the exact full-rate χ² of that θ_B over the whole
+    experiment is the bound S⁺ ≥ S*. When S⁺ < ``margin`` the pair is inseparable on that
+    experiment and S⁺ is reported; otherwise B is refitted over the whole experiment (every
+    start the diagnosis uses) and the smaller χ² is S*."""
+
+    def __init__(self, plant: Plant, rec: Recording, sigma: dict, settings: FitSettings,
+                 short: Recording | None = None):
+        self.plant, self.rec, self.sigma, self.settings = plant, rec, dict(sigma), settings
+        self.short = short if short is not None and len(short) < len(rec) else None
+        self._fitters: dict[tuple, Fitter] = {}
+        self.full_refits = 0
+
+    def _fitter(self, rec: Recording, a: Fit, b: Fit) -> Fitter:
+        pa = _predict(self.plant, rec, a)
+        data = Recording({**rec.columns, **{c: pa[c] for c in self.plant.channels}},
+                         "prediction of " + "+".join(a.names))
+        universe = tuple(sorted(set(a.names) | set(b.names)))
+        key = (len(rec), universe)
+        base = self._fitters.get(key)
+        if base is None:
+            self._fitters[key] = Fitter(self.plant, data, self.sigma, self.settings, universe=list(universe))
+            return self._fitters[key]
+        return base.with_recording(data)
+
+    def chi2(self, a: Fit, b: Fit, margin: float | None = None) -> float:
+        """S*_AB [χ² units] (:func:`refit_separation`); with ``margin`` and a short copy, the
+        bound S⁺ when it is already below the margin (class docstring)."""
+        full = self._fitter(self.rec, a, b)
+        bound = np.inf
+        if self.short is not None and margin is not None:
+            fs = self._fitter(self.short, a, b)
+            th = fs.fit(b.names, b.theta, also_from=b.names, evaluate=False).theta
+            bound = float(full.evaluate(b.names, th).chi2)
+            if bound < margin:
+                return bound
+        self.full_refits += 1
+        f = full.fit(b.names, b.theta, also_from=b.names, evaluate=False)
+        return min(bound, float(full.evaluate(b.names, f.theta).chi2))
+
+
+def refit_separation(plant: Plant, rec: Recording, a: Fit, b: Fit, sigma: dict, settings: FitSettings,
+                     refits: Refits | None = None) -> float:
     """S*_AB: χ² left after refitting B's parameters to A's noise-free prediction on ``rec``
-    (the experiment's inputs) [χ² units]."""
-    pa = _predict(plant, rec, a)
-    data = Recording({**rec.columns, **{c: pa[c] for c in plant.channels}}, "prediction of " + "+".join(a.names))
-    fitter = Fitter(plant, data, sigma, settings, universe=sorted(set(a.names) | set(b.names)))
-    f = fitter.fit(b.names, b.theta, also_from=b.names)
-    return float(f.chi2)
+    (the experiment's inputs) [χ² units]; ``refits``: a :class:`Refits` on ``rec`` whose
+    set-up is reused (default a new one)."""
+    return (refits or Refits(plant, rec, sigma, settings)).chi2(a, b)
 
 
 @dataclass
@@ -145,7 +197,8 @@ class Proposal:
     """The experiment that best separates the alternatives, and what would where none does.
 
     Pairs are named "A vs B". best: the allowed candidate chosen; separation / refit: S and
-    S* per pair on it [χ² units]; separates: the pairs it separates (S* ≥ margin);
+    S* per pair on it [χ² units] (a refit below the margin is the bound S⁺ ≥ S*, module
+    docstring); separates: the pairs it separates (S* ≥ margin);
     inseparable: pairs no allowed candidate separates; largest: the largest S per pair over
     the candidates tried; outside: (best candidate with widened limits, S per inseparable
     pair); sensors: {signal: {pair: S}} for the inseparable pairs on ``best``; file: the
@@ -234,6 +287,12 @@ separation scaled to the full duration (periodic, so χ² grows with time); the 
 simulated in full."""
 
 
+def screen_duration(cand: Candidate) -> float:
+    """Seconds of a candidate that are screened: max(:data:`SCREEN_S`, 3 periods), at most
+    its duration."""
+    return min(cand.duration, max(SCREEN_S, 3.0 / cand.frequency))
+
+
 def _separations(plant, fits, sigma, rec) -> dict[str, float]:
     preds = [_predict(plant, rec, f) for f in fits]
     return {_label(fits, i, j): _separation(preds[i], preds[j], sigma) for i, j in _pairs(fits)}
@@ -245,7 +304,7 @@ def _search(plant: Plant, fits: list[Fit], sigma: dict, space: ExperimentSpace, 
     cands = candidates(space)
     table = []
     for cand in cands:
-        T = min(cand.duration, max(SCREEN_S, 3.0 / cand.frequency))
+        T = screen_duration(cand)
         seps = _separations(plant, fits, sigma, recording_of(plant, cand, space, T))
         table.append({k: v * cand.duration / T for k, v in seps.items()})
     keys = list(table[0])
@@ -266,13 +325,16 @@ def propose(plant: Plant, rec: Recording, fits: list[Fit], sigma: dict, space: E
     erec = recording_of(plant, best, space)
     refit = {}
     index = {_label(fits, i, j): (i, j) for i, j in _pairs(fits)}
+    refits = Refits(plant, erec, sigma, settings, recording_of(plant, best, space, screen_duration(best)))
     for k, (i, j) in index.items():
         if per[k] < margin:  # the refit starts at B's values, so S* <= S: nothing to check
             refit[k] = per[k]
             continue
-        # both directions: either alternative may be the true one
-        refit[k] = min(refit_separation(plant, erec, fits[i], fits[j], sigma, settings),
-                       refit_separation(plant, erec, fits[j], fits[i], sigma, settings))
+        # both directions: either alternative may be the true one (the pair is inseparable as
+        # soon as one direction is below the margin)
+        refit[k] = refits.chi2(fits[i], fits[j], margin)
+        if refit[k] >= margin:
+            refit[k] = min(refit[k], refits.chi2(fits[j], fits[i], margin))
     inseparable = [k for k in index if k not in separable or refit[k] < margin]
     separates = [k for k in index if k not in inseparable]
     unit = getattr(plant, "input_units", {}).get(plant.inputs[0], "") if plant.inputs else ""

@@ -47,7 +47,7 @@ from exo_opt.signals import residuals as rs
 from exo_opt.calibration import CalibrationProblem, Channel, MeasurementModel, ParameterBlock, SolverSettings
 from exo_opt.signals.recording import Recording as EngineRecording
 from exo_opt.calibration.identifiability import analyze
-from exo_opt.errors import UnknownName
+from exo_opt.errors import DataError, UnknownName
 from exo_opt.diagnosis.plant import Plant, Recording, canonical
 
 
@@ -237,6 +237,7 @@ class Fitter:
         self._copies: dict[bytes, FittingCopy] = {}
         self._models: dict[tuple, EffectModel] = {}
         self._problems: dict[tuple, CalibrationProblem] = {}
+        self._setups: dict[tuple, CalibrationProblem] = {}  # set-up problems, shared by with_recording
         self.n_solves, self.solve_time, self.setup_time = 0, 0.0, 0.0
 
     def with_sigma(self, sigma: dict[str, float]) -> "Fitter":
@@ -246,6 +247,25 @@ class Fitter:
         other.__dict__.update(self.__dict__)
         other.sigma = dict(sigma)
         other._problems = {}
+        other._setups = {}
+        return other
+
+    def with_recording(self, rec: Recording) -> "Fitter":
+        """The same fitting rows, smooth chains and engine problems on another recording with
+        the same time column and inputs (e.g. a model's simulated prediction of the same
+        experiment): only the recorded channels differ, and they enter the engine problems
+        as parameters, so nothing is set up again (:meth:`CalibrationProblem.with_data`).
+        Fits on the two are identical to fits by separate fitters."""
+        for c in ["t", *self.plant.inputs]:
+            if c in self.rec.columns and not np.array_equal(rec[c], self.rec[c]):
+                raise DataError(f"{rec.source or 'recording'}: column '{c}' differs from the fitted recording's; "
+                                "a fitter moves only to a recording of the same experiment")
+        other = Fitter.__new__(Fitter)
+        other.__dict__.update(self.__dict__)
+        other.rec = rec
+        other._copies = {}
+        other._problems = {}
+        other.n_solves, other.solve_time, other.setup_time = 0, 0.0, 0.0
         return other
 
     def _decimation(self) -> int:
@@ -293,6 +313,8 @@ class Fitter:
     def problem(self, names) -> CalibrationProblem:
         """The engine problem of an effect set (built and set up once, re-solved after)."""
         key = self._check(names)
+        if key not in self._problems and key in self._setups:
+            self._problems[key] = self._setups[key].with_data(self.copy(key).data)
         if key not in self._problems:
             model = self.model(key)
             t0 = time.perf_counter()
@@ -303,7 +325,7 @@ class Fitter:
                                                             hessian=self.settings.hessian,
                                                             extra={"ipopt.mu_strategy": "adaptive"}))
             pr.setup()
-            self._problems[key] = pr
+            self._problems[key] = self._setups[key] = pr
             self.setup_time += time.perf_counter() - t0
         return self._problems[key]
 
