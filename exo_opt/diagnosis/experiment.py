@@ -19,7 +19,8 @@ parameters are refitted to A's noise-free prediction of the proposed experiment 
 calibration engine, every start the diagnosis uses); the χ² left, S*_AB ≤ S_AB, is what no
 choice of B's parameters can remove. The experiment separates when S*_AB ≥ the margin m
 for every pair. Any θ_B bounds S*_AB from above, so B is refitted first on the screened
-seconds of the experiment and its χ² over the whole is the bound S⁺_AB; only a bound at
+seconds of the experiment (least squares on the exact simulation) and its χ² over the
+whole is the bound S⁺_AB; only a bound at
 or above m (a claim that the pair separates) is refitted over the whole experiment
 (:class:`Refits`); a pair is inseparable once one direction is below m.
 
@@ -143,9 +144,10 @@ class Refits:
 
     **Short first.** S*_AB = min_θB χ²(θ_B) over the whole experiment, so the χ² of *any*
     θ_B bounds it from above. With ``short`` (the experiment's first seconds, a few periods
-    of the steady state: :func:`screen_duration`), B is first refitted there, where the
-    set-up costs a fraction, and the exact full-rate χ² of that θ_B over the whole
-    experiment is the bound S⁺ ≥ S*. When S⁺ < ``margin`` the pair is inseparable on that
+    of the steady state: :func:`screen_duration`), B is first refitted there by bounded
+    least squares on the exact simulation (:func:`~exo_opt.diagnosis.competitors.polish`,
+    started at B's own fit: no smooth chain to set up), and the exact full-rate χ² of that
+    θ_B over the whole experiment is the bound S⁺ ≥ S*. When S⁺ < ``margin`` the pair is inseparable on that
     experiment and S⁺ is reported; otherwise B is refitted over the whole experiment (every
     start the diagnosis uses) and the smaller χ² is S*."""
 
@@ -174,8 +176,10 @@ class Refits:
         full = self._fitter(self.rec, a, b)
         bound = np.inf
         if self.short is not None and margin is not None:
+            from exo_opt.diagnosis.competitors import polish
+
             fs = self._fitter(self.short, a, b)
-            th = fs.fit(b.names, b.theta, also_from=b.names, evaluate=False).theta
+            th = polish(self.plant, fs, fs.evaluate(b.names, b.theta)).theta
             bound = float(full.evaluate(b.names, th).chi2)
             if bound < margin:
                 return bound
