@@ -1,0 +1,121 @@
+"""Two effects that hide each other (a series compliance softens, a stiffening spring
+stiffens) and the refits of the experiment proposal (exo_opt.diagnosis.search /
+.experiment / .fitting).
+
+Recordings come from the simulator (:class:`exo_opt.actuators.simulation.Simulator`), never from
+the fitting code.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from exo_opt import System, effects as fx
+from exo_opt.diagnosis import DiagnosisSettings, FitSettings, SEAPlant, Workflow
+from exo_opt.diagnosis.cases import bench_excitation, hidden_case
+from exo_opt.diagnosis.experiment import Candidate, ExperimentSpace, Refits, recording_of, screen_duration
+from exo_opt.diagnosis.fitting import Fitter
+from exo_opt.diagnosis.plant import Recording
+from exo_opt.diagnosis.search import noise_floor
+from exo_opt.errors import DataError
+from exo_opt.actuators.simulation import Simulator
+
+from conftest import URDF
+
+SETTINGS = DiagnosisSettings(fit=FitSettings(fit_samples=1000))
+DEG = np.pi / 180
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return SEAPlant.from_system(System.from_urdf(URDF / "sea_testbed.urdf"))
+
+
+@pytest.fixture(scope="module")
+def sim(plant):
+    return Simulator(plant.model)
+
+
+def test_large_compliance_with_a_stiffening_spring_is_named(plant, sim):
+    # the study's series_compliance + spring_nonlinearity case (large: fraction 0.2, β 1):
+    # at the nominal model only the compliance has a significant score (the stiffening
+    # spring cancels part of it); the compliance alone fails its held-out test; once it is
+    # in, the spring's score is large, and the pair passes
+    hidden = {"series_compliance": {"fraction": 0.2}, "spring_nonlinearity": {"beta": 1.0}}
+    effs = [fx.create(n, **v) for n, v in hidden.items()]
+    case = hidden_case(sim, effs, bench_excitation(20.0), 20.0, seed=129)
+    d = Workflow(plant, Recording(case.recording.columns), settings=SETTINGS).run()
+    assert d.scores[0]["scores"][0]["effect"] == "series_compliance"
+    sig0 = {s["effect"]: s["p"] for s in d.scores[0]["scores"]}
+    assert sig0["spring_nonlinearity"] > SETTINGS.score_alpha  # masked at the nominal model
+    masked = [h for h in d.history if h["step"] == "masked partners"]
+    assert masked and masked[0]["partners"][0]["effect"] == "spring_nonlinearity"
+    assert d.verdict == "explained" and sorted(d.effect_names) == sorted(hidden), d.history
+    assert d.final.theta["series_compliance.fraction"] == pytest.approx(0.2, abs=0.02)
+    assert d.final.theta["spring_nonlinearity.beta"] == pytest.approx(1.0, abs=0.15)
+    for c in ("q", "tau"):
+        assert d.final.rms()[c] <= SETTINGS.explained_ratio * d.sigma[c]
+
+
+def test_a_single_effect_is_not_paired(plant, sim):
+    # a large compliance alone passes by itself: no pair is tried, nothing is added
+    case = hidden_case(sim, [fx.create("series_compliance", fraction=0.2)], bench_excitation(20.0), 20.0, seed=9)
+    d = Workflow(plant, Recording(case.recording.columns), settings=SETTINGS).run()
+    assert d.effect_names == ["series_compliance"], d.history
+    assert not [h for h in d.history if h["step"] in ("masked partners", "try pair")]
+    assert d.final.theta["series_compliance.fraction"] == pytest.approx(0.2, abs=0.02)
+
+
+def _prediction(plant, rec, effects, name):
+    out = plant.simulate(rec, effects)
+    return Recording({**rec.columns, **{c: out[c] for c in plant.channels}}, name)
+
+
+def test_fitter_moved_to_another_recording_fits_as_a_new_one(plant):
+    space = ExperimentSpace(input_max=60 * DEG, rate_max=10.0, duration_max=12.0, sample_rate=500.0)
+    rec = recording_of(plant, Candidate("triangle", 0.0, 0.5, 0.4, 12.0), space)
+    sigma = {"q": 1e-3, "tau": 1e-3}
+    a = _prediction(plant, rec, [fx.create("coulomb_friction", torque=0.02)], "friction")
+    b = _prediction(plant, rec, [fx.create("coulomb_friction", torque=0.05)], "more friction")
+    first = Fitter(plant, a, sigma, SETTINGS.fit, universe=["coulomb_friction"])
+    fa = first.fit(["coulomb_friction"], evaluate=False)
+    moved = first.with_recording(b)
+    fb = moved.fit(["coulomb_friction"], evaluate=False)
+    assert moved.setup_time == 0.0  # nothing set up again
+    fresh = Fitter(plant, b, sigma, SETTINGS.fit, universe=["coulomb_friction"]).fit(["coulomb_friction"],
+                                                                                       evaluate=False)
+    assert fb.theta["coulomb_friction.torque"] == pytest.approx(fresh.theta["coulomb_friction.torque"], rel=1e-9)
+    assert fa.theta["coulomb_friction.torque"] == pytest.approx(0.02, rel=0.02)
+    assert fb.theta["coulomb_friction.torque"] == pytest.approx(0.05, rel=0.02)
+    # the first fitter still fits its own recording
+    again = first.fit(["coulomb_friction"], evaluate=False)
+    assert again.theta["coulomb_friction.torque"] == pytest.approx(fa.theta["coulomb_friction.torque"], rel=1e-9)
+    other = recording_of(plant, Candidate("sine", 0.0, 0.5, 0.3, 12.0), space)
+    with pytest.raises(DataError):
+        first.with_recording(_prediction(plant, other, [], "other experiment"))
+
+
+def test_refit_bound_is_an_upper_bound_and_decides_only_below_the_margin(plant, sim):
+    # two fitted alternatives from a recording, refitted to each other's predictions on a
+    # proposed experiment: the short bound S+ is never below the full refit S* (both exact
+    # full-rate χ² of some θ_B, S* the minimum), and above the margin the full refit runs
+    case = hidden_case(sim, [fx.create("time_delay", delay=0.01)], bench_excitation(16.0), 16.0, seed=3)
+    rec = Recording(case.recording.columns)
+    sigma = noise_floor(plant, rec)
+    fitter = Fitter(plant, rec, sigma, SETTINGS.fit, universe=["time_delay", "coulomb_friction"])
+    delay = fitter.fit(["time_delay"], also_from=["time_delay"])
+    friction = fitter.fit(["coulomb_friction"], also_from=["coulomb_friction"])
+    space = ExperimentSpace(input_max=60 * DEG, rate_max=10.0, duration_max=14.0, sample_rate=500.0)
+    cand = Candidate("triangle", 0.0, 0.5, 1.0, 14.0)
+    erec = recording_of(plant, cand, space)
+    short = recording_of(plant, cand, space, screen_duration(cand))
+    bounded = Refits(plant, erec, sigma, SETTINGS.fit, short)
+    exact = Refits(plant, erec, sigma, SETTINGS.fit)
+    s_full = exact.chi2(delay, friction)
+    s_big = bounded.chi2(delay, friction, margin=1e12)   # bound below: returned as is
+    s_small = bounded.chi2(delay, friction, margin=1e-9)  # bound above: the full refit decides
+    assert bounded.full_refits == 1
+    assert s_big >= s_full * (1 - 1e-6)
+    assert s_small == pytest.approx(min(s_big, s_full), rel=1e-9)
+    assert s_full > SETTINGS.bic_margin  # a triangle at 1 Hz does separate a delay from a friction band
