@@ -24,8 +24,10 @@ out-of-sample evidence, remove again, iterate to the noise floor.
    stay on the same side of "off" (``bootstrap`` moving-block resamples); the effect's
    signature amplitude falls below ``signature_gone`` σ or by a factor ``signature_drop``.
    When no single effect passes, the pairs of the top ``pair_top`` significant candidates
-   are fitted together; the best pair is accepted if each member passes against the pair
-   without it (:meth:`Workflow._try_pair`).
+   are fitted together, and so is each of them that failed alone with every candidate
+   significant at its own fit (:meth:`Workflow._masked_partners`: a partner the first one
+   masked); the best pair is accepted if each member passes against the pair without it
+   (:meth:`Workflow._try_pair`).
 5. Backward pass: each earlier effect is removed and the rest refitted; it goes if BIC does
    not rise by ``bic_margin``. Iterate until every channel is at ``floor_ratio``·σ or no
    candidate passes.
