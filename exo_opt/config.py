@@ -157,6 +157,54 @@ def _example(unit: str) -> str:
             "N*m": "35N*m", "N": "12N"}.get(unit, f"1{unit}")
 
 
+# units a person reads: SI unit -> (factor, unit on screen); angles in degrees, lengths in mm
+SCREEN_UNITS: dict[str, tuple[float, str]] = {
+    "rad": (180.0 / math.pi, "deg"), "m": (1e3, "mm"), "rad/s": (180.0 / math.pi, "deg/s"),
+    "m/s": (1e3, "mm/s"), "N m": (1.0, "N·m"), "N*m": (1.0, "N·m"), "Nm": (1.0, "N·m"),
+    "N m/rad": (math.pi / 180.0, "N·m/deg"), "N*m/rad": (math.pi / 180.0, "N·m/deg"),
+    "N/m": (1e-3, "N/mm"),
+}
+
+
+def screen_unit(unit: str | None) -> tuple[float, str]:
+    """(factor, unit) that turn an SI value in ``unit`` into what a person reads:
+    ``value_shown = factor · value_SI`` (rad → deg, m → mm, rad/s → deg/s, N m → N·m, ...);
+    an unknown unit is shown as it is (factor 1)."""
+    unit = (unit or "").strip()
+    return SCREEN_UNITS.get(unit, (1.0, unit))
+
+
+def format_quantity(value, unit: str | None, digits: int = 4, signed: bool = False) -> str:
+    """An SI value (a number or a sequence of numbers) in ``unit`` as text for people, in
+    screen units (:func:`screen_unit`): ``format_quantity(0.0481, "rad") == "2.756 deg"``,
+    ``format_quantity(0.008, "m") == "8 mm"``; ``digits`` significant digits; None or NaN
+    is ``-``; a sequence is ``[a, b] unit``."""
+    f, u = screen_unit(unit)
+    sign = "+" if signed else ""
+
+    def one(x) -> str:
+        try:
+            x = float(x)
+        except (TypeError, ValueError):
+            return "-"
+        if not math.isfinite(x):
+            return "-" if math.isnan(x) else f"{'-' if x < 0 else sign}inf"
+        v = x * f
+        text = f"{v:{sign}.{digits}g}"
+        return text.replace("-", "", 1) if float(text) == 0 else text  # never "-0 deg"
+
+    if isinstance(value, (list, tuple)) or (hasattr(value, "ndim") and getattr(value, "ndim", 0) > 0):
+        text = "[" + ", ".join(one(x) for x in list(value)) + "]"
+    else:
+        text = one(value)
+    return f"{text} {u}".rstrip() if text != "-" else text
+
+
+def format_range(lower: float, upper: float, unit: str | None, digits: int = 4) -> str:
+    """``[lower unit, upper unit]`` in screen units, e.g. ``[-20.1 deg, 91.7 deg]``."""
+    return f"[{format_quantity(lower, unit, digits)}, {format_quantity(upper, unit, digits)}]"
+
+
 def number(table: dict, key: str, where: str, default=None, *, unit: str | None = None,
            positive: bool = False, nonnegative: bool = False) -> float:
     """``table[key]`` as a finite SI number (see :func:`parse_quantity`); ``default`` when

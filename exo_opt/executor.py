@@ -116,9 +116,9 @@ class Executor:
         items = list(items)
         if not items:
             return []
-        from tqdm import tqdm
+        from exo_opt.output import progress_bar
 
-        bar = tqdm(total=len(items), desc=desc, unit="run", disable=not self.progress, leave=False)
+        bar = progress_bar(total=len(items), desc=desc, unit="run", enabled=self.progress)
         try:
             if self.backend == "serial":
                 out = []

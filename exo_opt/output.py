@@ -246,3 +246,24 @@ def terminate_on_sigterm():
         return signal.signal(signal.SIGTERM, handler)
     except ValueError:  # not the main thread
         return None
+
+
+def progress_bar(iterable=None, *, total: int | None = None, desc: str | None = None, unit: str = "it",
+                 enabled: bool = True, stream=None):
+    """The one progress bar of exo_opt (a tqdm bar on standard error).
+
+    Shown only when ``enabled`` and the stream (default ``sys.stderr``) is a terminal: on a
+    pipe or a log file it is disabled, so no ``\\r`` frames or cursor escapes end up among the
+    result lines. It clears itself when done (``leave=False``); result lines are printed
+    after it is closed."""
+    import sys
+
+    from tqdm import tqdm
+
+    stream = stream if stream is not None else sys.stderr
+    try:
+        tty = bool(stream.isatty())
+    except (AttributeError, ValueError):  # closed or not a file
+        tty = False
+    return tqdm(iterable, total=total, desc=desc, unit=unit, leave=False, file=stream,
+                disable=not (enabled and tty), dynamic_ncols=True)

@@ -21,7 +21,7 @@ def summary(results: list[dict]) -> str:
 def run(args) -> int:
     import time
 
-    from tqdm import tqdm
+    from exo_opt.output import progress_bar
 
     from exo_opt.bench import OPTIONS, discover, machine_load, run_case
     from exo_opt.io import write_json
@@ -38,7 +38,7 @@ def run(args) -> int:
             raise ExoOptError(f"no bench case matches {' '.join(args.only)}; valid: {', '.join(names)}")
         cases = sel
     results = []
-    for case in tqdm(cases, desc="bench", unit="case", disable=args.no_progress):
+    for case in progress_bar(cases, desc="bench", unit="case", enabled=not args.no_progress):
         results.append(run_case(case))
     machine["wall_time_s"] = round(time.perf_counter() - t_start, 1)
     machine["quick"] = bool(args.quick)

@@ -342,9 +342,9 @@ class Workflow:
         S = self.settings
         bar = None
         if self.progress:
-            from tqdm import tqdm
+            from exo_opt.output import progress_bar
 
-            bar = tqdm(total=len(STAGE_NAMES), unit="stage", leave=False)
+            bar = progress_bar(total=len(STAGE_NAMES), unit="stage")
         stage = _Stage(bar)
         stage("checks")
         self.dt = check_recording(self.plant, self.rec)

@@ -175,8 +175,8 @@ def sweep(system: System, spec: SweepSpec, outputs: list[str] | None = None,
     chain.reset()
     iterator = seq
     if progress:
-        from tqdm import tqdm
-        iterator = tqdm(seq, desc="sweep", unit="pt", leave=False)
+        from exo_opt.output import progress_bar
+        iterator = progress_bar(seq, desc="sweep", unit="pt")
     Q = np.full((N, system.nq), np.nan)
     J = np.full((N, len(chain.outputs), len(chain.inputs)), np.nan)
     closed = np.zeros(N, dtype=bool)

@@ -117,8 +117,8 @@ class CableTorqueMapProblem:
         lo, hi = dist.lo, dist.hi
         it = range(N)
         if progress:
-            from tqdm import tqdm
-            it = tqdm(it, desc="cable map", unit="pt", leave=False)
+            from exo_opt.output import progress_bar
+            it = progress_bar(it, desc="cable map", unit="pt")
         for k in it:
             q = q0.copy()
             q[idx] = grid[k]

@@ -43,6 +43,7 @@ from exo_opt.control.finger import (FINGER_QP, FingerControllerSpec, PIDGains, d
 from exo_opt.control.finger_sim import FingerPlant, FingerSimulation, sinusoid
 from exo_opt.control.report import ClosedLoopResult, fmt, plot_panels
 from exo_opt.errors import ProblemError
+from exo_opt.output import progress_bar
 from exo_opt.problems import RunOptions
 from exo_opt.control.problems import readers as C
 from exo_opt.config import check_keys, number, numbers
@@ -179,8 +180,11 @@ class FingerControl:
         lines = [f"{self.spec.system.name}: {self.controller}-joint torque control at {1 / self.spec.dt:g} Hz, "
                  f"sinusoids at {self.trajectory.get('frequency', 0.5)} Hz"]
         nominal = None
+        bar = progress_bar(total=len(runs), desc="closed-loop", unit="run", enabled=options.progress)
         for v in runs:
+            bar.set_postfix_str(v["name"])
             res, plant, prog = self.simulate(dur, v)
+            bar.update(1)
             m = res.metrics(skip, joints)
             flags = res.flags.astype(int)
             m["flags"] = {name: int(np.sum((flags & bit) > 0)) for bit, name in prog.flags.items()}
@@ -193,6 +197,7 @@ class FingerControl:
                                                                           if sat else ""))
             if nominal is None:
                 nominal = (res, plant)
+        bar.close()
         if self.seed:
             report["seed"] = self.seed
             s = self.seed
