@@ -162,8 +162,17 @@ SCREEN_UNITS: dict[str, tuple[float, str]] = {
     "rad": (180.0 / math.pi, "deg"), "m": (1e3, "mm"), "rad/s": (180.0 / math.pi, "deg/s"),
     "m/s": (1e3, "mm/s"), "N m": (1.0, "N·m"), "N*m": (1.0, "N·m"), "Nm": (1.0, "N·m"),
     "N m/rad": (math.pi / 180.0, "N·m/deg"), "N*m/rad": (math.pi / 180.0, "N·m/deg"),
-    "N/m": (1e-3, "N/mm"),
+    "N/m": (1e-3, "N/mm"), "1": (1.0, ""),
 }
+
+
+def unit_label(unit: str | None) -> str:
+    """An SI unit as written in result files' ``units`` maps: ``N m`` / ``N*m`` / ``Nm`` →
+    ``N·m``, ``*`` → ``·``; "" (not declared) stays ""; dimensionless is ``1``."""
+    u = (unit or "").strip()
+    if not u:
+        return ""
+    return u.replace("N m", "N·m").replace("N*m", "N·m").replace("Nm", "N·m").replace("*", "·")
 
 
 def screen_unit(unit: str | None) -> tuple[float, str]:

@@ -111,10 +111,17 @@ class SingularConfiguration(ClosureError):
 
 
 class OutsideJointLimits(ExoOptError):
-    def __init__(self, violations: Sequence[tuple[str, float, float, float]]):
+    """Coordinates outside their joint limits: ``violations`` (name, value, lower, upper) [SI];
+    ``shown``: the same as text for people, with units (e.g. ``exo_mcp=20 deg not in
+    [-20.1 deg, 91.7 deg]``, see :meth:`exo_opt.model.system.System.outside_limits`), and
+    ``hint`` appended once (e.g. that values take a unit)."""
+
+    def __init__(self, violations: Sequence[tuple[str, float, float, float]],
+                 shown: Sequence[str] | None = None, hint: str = ""):
         self.violations = list(violations)
-        parts = [f"{n}={v:.6g} not in [{lo:.6g}, {hi:.6g}]" for n, v, lo, hi in self.violations]
-        super().__init__("configuration outside joint limits: " + "; ".join(parts))
+        parts = list(shown) if shown else [f"{n}={v:.6g} not in [{lo:.6g}, {hi:.6g}]"
+                                           for n, v, lo, hi in self.violations]
+        super().__init__("configuration outside joint limits: " + "; ".join(parts) + (f" {hint}" if hint else ""))
 
 
 class InvalidValue(ExoOptError, ValueError):

@@ -127,6 +127,7 @@ class BacklashModel(_SmoothPlayModel):
     name = "bowden_backlash"
     inputs = ["phi"]
     outputs = ["q"]
+    output_units = {"q": "rad"}
     angle_inputs = ["phi"]
     angle_outputs = ["q"]
 
@@ -153,6 +154,7 @@ class SEATorqueModel(_SmoothPlayModel):
     name = "sea_torque_estimate"
     inputs = ["phi", "q"]
     outputs = ["tau"]
+    output_units = {"tau": "N m"}
     angle_inputs = ["phi", "q"]
 
     def __init__(self, actuator: BowdenSEA, eps: float = 0.0):
@@ -179,6 +181,7 @@ class SpringRateModel(MeasurementModel):
     name = "spring_rate"
     inputs = ["deflection"]
     outputs = ["torque"]
+    output_units = {"torque": "N m"}
 
     def __init__(self, nominal_stiffness: float = 1.0, torque_range: float = 1.0):
         """torque_range [N·m]: bound on |τ₀| (the largest measured |τ|; sets its scale)."""
@@ -206,6 +209,7 @@ class PlantFrequencyModel(MeasurementModel):
     name = "locked_output_plant"
     inputs = ["omega"]
     outputs = ["log_magnitude", "phase"]
+    output_units = {"log_magnitude": "1", "phase": "rad"}
 
     def __init__(self, plant, hold: float = 0.0):
         self.plant = plant
@@ -245,6 +249,7 @@ class PlantTimeModel(MeasurementModel):
     name = "locked_output_plant_time"
     inputs = ["u"]
     outputs = ["tau"]
+    output_units = {"tau": "N m"}
     pointwise = False
     symbol = "MX"
     expandable = False

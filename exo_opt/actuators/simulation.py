@@ -263,7 +263,9 @@ class SEAJointModel:
                                    p.prior_std if priors else np.inf, p.unit)
                   for e in effects for p in e.parameters]
         name = "sea_joint[" + ",".join(e.name for e in effects) + "]"
-        return TrajectoryModel(self.smooth_build(effects, dt, **kw), params, ["phi"], ["q", "tau"], name, symbol="MX")
+        model = TrajectoryModel(self.smooth_build(effects, dt, **kw), params, ["phi"], ["q", "tau"], name, symbol="MX")
+        model.output_units = {"q": "rad", "tau": "N m"}
+        return model
 
     def smooth_function(self, t: np.ndarray, phi: np.ndarray, effects: list[Effect],
                         rows: np.ndarray | None = None, **kw) -> ca.Function:

@@ -49,9 +49,14 @@ class MeasurementModel:
     symbol: str = "SX"
     angle_inputs: list[str] = []
     angle_outputs: list[str] = []
+    output_units: dict[str, str] = {}  # SI unit per output (default: rad for angle outputs)
 
     def parameter_defaults(self) -> list[ParameterDefault]:
         raise NotImplementedError
+
+    def output_unit(self, name: str) -> str:
+        """SI unit of output ``name`` (``rad``, ``m``, ``N m``, ...; "" when not declared)."""
+        return self.output_units.get(name) or ("rad" if name in self.angle_outputs else "")
 
     def symbolic(self, theta, U, A, Z):
         """(Y, G): predictions (n_y × N) and equality constraints (any shape, flattened)."""
@@ -215,6 +220,7 @@ class ClosedChainModel(MeasurementModel):
         rev = {n for k, n in enumerate(system.coordinate_names) if system.joint_kinds[k] == "revolute"}
         self.angle_inputs = [n for n in self.inputs if n in rev]
         self.angle_outputs = [n for n in self.outputs if n in rev]
+        self.output_units = {n: system.coordinate_unit(n) for n in self.outputs}
         self._out_rows = system.indices(self.outputs).tolist()
         self._keep = None  # (latent indices, constraint rows) after focus()
         self._chain = None
@@ -418,6 +424,7 @@ class CableModel(MeasurementModel):
         rev = {n for k, n in enumerate(system.coordinate_names) if system.joint_kinds[k] == "revolute"}
         self.angle_inputs = [n for n in self.inputs if n in rev]
         self.angle_outputs = []  # winch angles may turn several times: no degree check
+        self.output_units = {n: "m" if n.endswith(".length") else "rad" for n in self.outputs}
         self._order = [system.coordinate_names.index(n) for n in self.inputs]
         self._f = None
 

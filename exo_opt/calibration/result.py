@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exo_opt.config import format_quantity, unit_label
 from exo_opt.io import savefig_atomic, write_result
 from exo_opt.calibration.problem import CalibrationProblem, Solution
 
@@ -143,6 +144,7 @@ class CalibrationResult:
                     "rms_after": [float(v) for v in fa], "samples": int(len(sol.rows))},
             "problem": pb.name,
             "parameter_components": pb.params.components(self.theta),
+            "units": self.units(),
         }
         th_true = pb.theta_truth
         if th_true is not None:
@@ -157,8 +159,32 @@ class CalibrationResult:
         out.update(self.extra)
         return out
 
+    def parameter_units(self) -> dict[str, str]:
+        """SI unit of every parameter block (of its first component) and free component."""
+        pb = self.problem
+        out = {b.name: pb.params.units[pb.params.block_components[b.name][0]] for b in pb.params.blocks
+               if pb.params.block_components[b.name]}
+        out.update({pb.params.names[i]: pb.params.units[i] for i in pb.params.free})
+        return out
+
+    def units(self) -> dict[str, str]:
+        """The ``units`` map of result.json: ``"<field>.<name>": SI unit`` for the parameters,
+        their components, the channels of ``validation`` / ``fit`` (RMS in the channel's
+        unit) and the solver time."""
+        pb = self.problem
+        pu = self.parameter_units()
+        out = {f"parameters.{b}": unit_label(pu[b]) for b in self.parameters if b in pu}
+        out.update({f"parameter_components.{n}": unit_label(pu.get(n, "")) for n in pb.params.components(self.theta)})
+        for field_, chans in (("validation", pb.validation_channels), ("fit", pb.fit_channels)):
+            out.update({f"{field_}.{c.column}": unit_label(pb.model.output_unit(c.output)) for c in chans})
+        out["solver.time_s"] = "s"
+        if self.monte_carlo is not None:
+            out["monte_carlo.time_s_median"] = "s"
+        return out
+
     def summary(self) -> str:
         pb, sol = self.problem, self.solution
+        pu = self.parameter_units()
         lines = [f"{pb.name}: {self.status} ({sol.status}, {sol.iterations} iterations, {sol.time_s * 1e3:.1f} ms)"]
         for c in self.failed_checks:
             lines.append(f"  poor fit ({c.name}): {c.text}")
@@ -167,14 +193,15 @@ class CalibrationResult:
             lines.append(f"  multi-start after failed {', '.join(ms['failed_first'])}: {ms['starts']} more starts, "
                          + ("a better optimum kept" if ms["improved"] else "no better optimum found"))
         for name, v in self.parameters.items():
-            vals = v if isinstance(v, list) else [v]
-            lines.append(f"  {name:<8} = " + ", ".join(f"{x:.5g}" for x in vals))
+            lines.append(f"  {name:<8} = {format_quantity(v, pu.get(name), 5)}")
         fb, fa = self._rms("fit")
         for c, b, a in zip(pb.fit_channels, fb, fa):
-            lines.append(f"  fit {c.column}: RMS {b:.4g} -> {a:.4g}")
+            u = pb.model.output_unit(c.output)
+            lines.append(f"  fit {c.column}: RMS {format_quantity(b, u)} -> {format_quantity(a, u)}")
         vb, va = self._rms("validation")
         for c, b, a in zip(pb.validation_channels, vb, va):
-            lines.append(f"  validation {c.column}: RMS {b:.4g} -> {a:.4g}")
+            u = pb.model.output_unit(c.output)
+            lines.append(f"  validation {c.column}: RMS {format_quantity(b, u)} -> {format_quantity(a, u)}")
         idf = sol.identifiability
         if idf is not None:
             lines.append(f"  identifiability: rank {idf.rank}/{idf.n_parameters}, condition number {idf.condition_number:.3g}")
@@ -188,7 +215,10 @@ class CalibrationResult:
             mc = self.monte_carlo.to_json()
             s = f"  Monte Carlo: {mc['runs']} runs, success rate {mc['success_rate']:.2f}"
             if "near_truth_rate" in mc:
-                s += f", near truth (±{mc['tolerance']:g}) {mc['near_truth_rate']:.2f}"
+                free_units = {pb.params.units[i] for i in pb.params.free}
+                tol = (format_quantity(mc["tolerance"], free_units.pop()) if len(free_units) == 1
+                       else f"{mc['tolerance']:g} in SI units")
+                s += f", near truth (±{tol}) {mc['near_truth_rate']:.2f}"
             lines.append(s)
         return "\n".join(lines)
 

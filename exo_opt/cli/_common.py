@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from exo_opt.config import parse_quantity
-from exo_opt.errors import ExoOptError, OutsideJointLimits, UnknownName
+from exo_opt.errors import ExoOptError, UnknownName
 
 
 def parse_value(text: str, what: str, unit: str | None = None) -> float:
@@ -38,5 +38,5 @@ def independent_configuration(system, solver, values: dict[str, float]):
     res = solver.solve(qi)
     bad = system.limit_violations(res.q)
     if bad:
-        raise OutsideJointLimits(bad)
+        raise system.outside_limits(bad)
     return res

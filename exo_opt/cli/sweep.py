@@ -35,9 +35,8 @@ def run_sweep(system, axes, fixed, n, out: Path, html: bool, progress: bool = Tr
     for a in spec.axes:
         i = system.index(a.name, where="--axis")
         if a.lower < system.lower[i] - 1e-12 or a.upper > system.upper[i] + 1e-12:
-            from exo_opt.errors import OutsideJointLimits
-            raise OutsideJointLimits([(a.name, a.lower if a.lower < system.lower[i] else a.upper,
-                                       float(system.lower[i]), float(system.upper[i]))])
+            raise system.outside_limits([(a.name, a.lower if a.lower < system.lower[i] else a.upper,
+                                          float(system.lower[i]), float(system.upper[i]))])
     res = sweep(system, spec, progress=progress)
     out.mkdir(parents=True, exist_ok=True)
     res.write_csv(out / "sweep.csv")

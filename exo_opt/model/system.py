@@ -416,7 +416,26 @@ class System:
         if names is not None:
             bad = [b for b in bad if b[0] in set(names)]
         if bad:
-            raise OutsideJointLimits(bad)
+            raise self.outside_limits(bad)
+
+    def coordinate_unit(self, name: str) -> str:
+        """SI unit of a tree coordinate: ``m`` for prismatic joints, else ``rad``."""
+        return "m" if self.joint_kinds[self.index(name)] == "prismatic" else "rad"
+
+    def outside_limits(self, violations) -> OutsideJointLimits:
+        """The error for ``violations`` (name, value, lower, upper) [SI], printed in degrees /
+        millimetres: ``exo_mcp=1146 deg not in [-20.1 deg, 91.7 deg] (give a unit, e.g. 20deg;
+        plain numbers are SI)``."""
+        from exo_opt.config import format_quantity, format_range
+
+        shown, units = [], set()
+        for n, v, lo, hi in violations:
+            u = self.coordinate_unit(n)
+            units.add(u)
+            val = format_quantity(v, u)
+            shown.append(f"{n}={val} not in {format_range(lo, hi, u)}")
+        ex = " or ".join({"rad": "20deg", "m": "3mm"}[u] for u in sorted(units, reverse=True))
+        return OutsideJointLimits(violations, shown, f"(give a unit, e.g. {ex}; plain numbers are SI)")
 
     # --------------------------------------------------------------- kinematics
     @staticmethod
