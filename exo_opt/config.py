@@ -161,8 +161,7 @@ def _example(unit: str) -> str:
 SCREEN_UNITS: dict[str, tuple[float, str]] = {
     "rad": (180.0 / math.pi, "deg"), "m": (1e3, "mm"), "rad/s": (180.0 / math.pi, "deg/s"),
     "m/s": (1e3, "mm/s"), "N m": (1.0, "N·m"), "N*m": (1.0, "N·m"), "Nm": (1.0, "N·m"),
-    "N m/rad": (math.pi / 180.0, "N·m/deg"), "N*m/rad": (math.pi / 180.0, "N·m/deg"),
-    "N/m": (1e-3, "N/mm"), "1": (1.0, ""),
+    "N m/rad": (1.0, "N·m/rad"), "N*m/rad": (1.0, "N·m/rad"), "1": (1.0, ""),
 }
 
 

@@ -316,7 +316,8 @@ class FingerSpringSizing(BuildsNLP):
                                  f"{cat[j]['motor_angle_at_peak_deg']:.1f} deg")
         sens = nlp.sensitivities(sol) if sol.ok else {}
         return DesignResult(self.kind, self.name, sol, nlp, params, sens, details,
-                            [lambda d: self.figures(d, sol)], status_override=status, notes=notes)
+                            [lambda d: self.figures(d, sol)], status_override=status, notes=notes,
+                            parameter_units={f"k_{j}_catalogue": "N/m" for j in JOINTS})
 
     def figures(self, out_dir: Path, solution) -> list[Path]:
         from exo_opt.design.plots import finger_spring_figures

@@ -441,7 +441,8 @@ class FingerLinkDesign(_LinkDesignBase):
         details["nominal_design"] = {n: float(sysm.p_nominal[sysm.parameter_index(n)]) for n in self.design}
         sens = nlp.sensitivities(sol)
         return DesignResult(self.kind, self.name, sol, nlp, params, sens, details,
-                            [lambda d: self.figures(d, sol)])
+                            [lambda d: self.figures(d, sol)],
+                            parameter_units={f"rom_{j}": "rad" for j in ("mcp", "pip")})
 
     def figures(self, out_dir, sol):
         from exo_opt.design.plots import linkage_figures

@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from exo_opt.config import format_quantity, format_range
 from exo_opt.errors import ProblemError, UnknownName
 
 
@@ -284,14 +285,15 @@ class DesignNLP:
                  f"  minimize  {self.objective_description or 'f'} [{self.objective_unit}]",
                  f"  over ({len(self.variables)} variables, {len(self.variables) - len(shown)} of them internal)"]
         for v in shown:
-            lines.append(f"    {v.name:<16} in [{v.lower:.6g}, {v.upper:.6g}] {v.unit}  (start {v.initial:.6g})")
+            lines.append(f"    {v.name:<16} in {format_range(v.lower, v.upper, v.unit, 6)}  "
+                         f"(start {format_quantity(v.initial, v.unit, 6)})")
         lines.append("  subject to")
         for g in self.groups:
             lines.append(f"    {g.name:<22} {g.size:>4} row(s) {'= ' if g.equality else '≤ '}0 [{g.unit}]  {g.description}")
         if self.requirements:
             lines.append("  requirements")
             for r in self.requirements:
-                lines.append(f"    {r.name:<22} = {r.value:.6g} {r.unit}  {r.description}")
+                lines.append(f"    {r.name:<22} = {format_quantity(r.value, r.unit, 6):<14} {r.description}")
         return "\n".join(lines)
 
     def variable_names(self) -> list[str]:
@@ -590,12 +592,12 @@ class DesignNLP:
                     mult = float(abs(lam_x[i])) * self._objective_scale / v.scale
                     if v.active_as:
                         both = np.isfinite(lbx[i]) and np.isfinite(ubx[i])
-                        label = (f"{v.active_as} {'≥' if side == 'lower' else '≤'} {bound * v.scale:.6g} {v.unit}"
+                        label = (f"{v.active_as} {'≥' if side == 'lower' else '≤'} {format_quantity(bound * v.scale, v.unit, 6)}"
                                  if both else v.active_as)
                         act.append(ActiveConstraint(label, v.active_as.split("[")[0], float(z[i] - bound) * v.scale,
                                                     mult, v.unit))
                         continue
-                    act.append(ActiveConstraint(f"{v.name} {'≥' if side == 'lower' else '≤'} {bound * v.scale:.6g} {v.unit}",
+                    act.append(ActiveConstraint(f"{v.name} {'≥' if side == 'lower' else '≤'} {format_quantity(bound * v.scale, v.unit, 6)}",
                                                 f"bound:{v.name}:{side}", float(z[i] - bound) * v.scale, mult, v.unit))
         return act
 

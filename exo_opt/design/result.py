@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from exo_opt.config import format_quantity, unit_label
 from exo_opt.io import write_json
 from exo_opt.design.nlp import DesignNLP, DesignSolution
 
@@ -38,6 +39,26 @@ class DesignResult:
     status_override: str | None = None
     notes: list[str] = field(default_factory=list)
     figures: list[str] = field(default_factory=list)
+    parameter_units: dict[str, str] = field(default_factory=dict)  # for parameters that are no NLP variable
+
+    def unit(self, name: str) -> str:
+        """SI unit of parameter ``name``: given in ``parameter_units``, else its NLP variable's."""
+        if name in self.parameter_units:
+            return self.parameter_units[name]
+        return next((v.unit for v in self.nlp.variables if v.name == name), "")
+
+    def units(self) -> dict[str, str]:
+        """The ``units`` map of result.json: ``"<field>.<name>": SI unit`` for the parameters,
+        requirements, constraint groups, the objective and the solver time."""
+        sol = self.solution
+        out = {f"parameters.{k}": unit_label(self.unit(k)) for k in self.parameters}
+        out.update({f"requirements.{r.name}": unit_label(r.unit) for r in self.nlp.requirements
+                    if r.name in (sol.requirements or {})})
+        out.update({f"constraints.{g.name}": unit_label(g.unit) for g in self.nlp.groups
+                    if g.name in (sol.constraints or {})})
+        out["objective.value"] = unit_label(self.nlp.objective_unit)
+        out["solver.time_s"] = "s"
+        return out
 
     @property
     def status(self) -> str:
@@ -61,6 +82,7 @@ class DesignResult:
             "details": self.details,
             "notes": self.notes,
             "figures": self.figures,
+            "units": self.units(),
         }
         if sol.conflicts is not None or self.status == "infeasible":
             out["conflicts"] = sol.conflicts or self.details.get("conflicts", {})
@@ -88,7 +110,7 @@ class DesignResult:
             lines.append("  " + self.conflict_text())
         for k, v in self.parameters.items():
             if isinstance(v, (int, float)):
-                lines.append(f"  {k:<24} {v:.6g}")
+                lines.append(f"  {k:<24} {format_quantity(v, self.unit(k), 6)}")
         if self.solution.active:
             lines.append("  active: " + "; ".join(a.name for a in self.solution.active))
         lines += [f"  {n}" for n in self.notes]
