@@ -56,6 +56,8 @@ def run_sweep(args, problem, fixed: dict) -> int:
     sweep = RequirementSweep(factory, axes, fixed, chunk=args.chunk, nlp=nlp)
     if args.print:
         print(sweep)
+        if args.out is None:
+            return 0
     executor = Executor(workers=args.workers, dask=args.dask, progress=not args.no_progress)
     result = sweep.run(executor)
     out = Path(args.out)
@@ -79,13 +81,15 @@ def run_population(args, problem, req: dict) -> int:
         raise ExoOptError(f"--population must be >= 1 wearer; got {args.population}")
     if args.verify is not None and args.verify < 1:
         raise ExoOptError(f"--verify must be >= 1 wearer; got {args.verify}")
+    if args.print:
+        print(problem.block())
+        if args.out is None:
+            return 0
     out = Path(args.out)
     if (out / "result.json").exists():
         raise ExoOptError(f"{out / 'result.json'} exists; choose a new --out directory")
     if args.dask:
         check_dask(args.dask)
-    if args.print:
-        print(problem.block())
     executor = Executor(workers=args.workers, dask=args.dask, progress=not args.no_progress)
     res = problem.run_population(args.population, args.seed, executor, verify=args.verify)
     res.write(out)
@@ -102,6 +106,8 @@ def run(args) -> int:
     from exo_opt.cli._common import parse_assignments
 
     problem = load_problem(args.problem, command="design")
+    if args.out is None and not args.print:
+        raise ExoOptError("--out DIR is required (or --print to show the problem without solving it)")
     req = parse_assignments(args.require, "--require")
     if getattr(problem, "kind", "") == "exofing_population_design":
         return run_population(args, problem, req)
@@ -114,6 +120,8 @@ def run(args) -> int:
         raise ExoOptError("--dask / --workers apply to sweeps and population designs only (add --sweep NAME=LO:HI:N)")
     if args.print:
         print(problem)
+        if args.out is None:
+            return 0
     res = problem.run(RunOptions(progress=not args.no_progress, requirements=req))
     out = Path(args.out)
     res.write(out)
@@ -129,7 +137,7 @@ def run(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("design", help="design sizing NLPs: springs (finger, hip) and link lengths; requirement sweeps")
     p.add_argument("problem", help="problem file (kind: " + ", ".join(available("design")) + ")")
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", help="output directory (required unless --print)")
     p.add_argument("--require", nargs="*", metavar="NAME=VALUE",
                    help="override requirement values (SI, or e.g. 20deg); see --print for the names")
     p.add_argument("--sweep", action="append", metavar="NAME=LO:HI:N",
@@ -142,6 +150,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="population designs: random seed of the wearers")
     p.add_argument("--verify", type=int, default=None, metavar="N",
                    help="population designs: fresh wearers in the verification sweep (default: the problem's, 1000)")
-    p.add_argument("--print", action="store_true", help="print the NLP (variables, constraints, requirements)")
+    p.add_argument("--print", action="store_true",
+                   help="print the NLP (variables, constraints, requirements); without --out only that, nothing solved")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run, out_folder="out")

@@ -538,6 +538,13 @@ class PopulationResult:
                              "nominal": self._reasons(self.nominal_records),
                              "criterion": "block feasible (closure, flexion path, ROM, σ_min ≥ sigma_min at every "
                                           "sample) and peak motor torque ≤ torque_max"},
+            "units": {**{f"parameters.{k}": "m" for k in rb.design}, "parameters.peak_motor_torque": "N·m",
+                      **{f"nominal_parameters.{k}": "m" for k in nm.design}, "nominal_parameters.peak_motor_torque": "N·m",
+                      "served_fraction": "1", "nominal_served_fraction": "1", "objective.value": "N·m",
+                      "requirements.mcp_start": "rad", "requirements.mcp_end": "rad",
+                      "requirements.pip_dip_rom": "rad", "requirements.sigma_min": "1",
+                      "requirements.spring": "N·m/rad", "requirements.torque_max": "N·m",
+                      "verification.time_s": "s", "solver.time_s": "s", "solver.build_s": "s"},
             "solver": {"name": "ipopt", "iterations": rb.iterations, "time_s": rb.time_s, "build_s": rb.build_s,
                        "return_status": rb.ipopt_status, "nominal_iterations": nm.iterations},
             "time_s": self.time_s,

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exo_opt.config import format_quantity, unit_label
 from exo_opt.errors import ProblemError, UnknownName
 from exo_opt.executor import cached
 from exo_opt.io import atomic_path, write_json
@@ -272,7 +273,16 @@ class SweepResult:
                           "min": float(obj.min()) if obj.size else None, "max": float(obj.max()) if obj.size else None},
             "feasible_range": feasible,
             "csv": "sweep.csv", "figures": self.figures,
+            "units": {**{f"parameters.{n}": unit_label(self.unit(n)) for n in params},
+                      **{f"sweep.axes.{n}": unit_label(units[n]) for n in self.axes},
+                      **{f"feasible_range.{n}": unit_label(units[n]) for n in self.axes},
+                      "objective": unit_label(nlp.objective_unit), "sweep.time_s": "s",
+                      "sweep.time_per_variant_s": "s"},
         }
+
+    def unit(self, name: str) -> str:
+        """SI unit of a reported parameter (its NLP variable's)."""
+        return next((v.unit for v in self.sweep.nlp.variables if v.name == name), "")
 
     def write(self, out_dir) -> None:
         """sweep.csv and the figure first, then result.json (atomic)."""
@@ -292,7 +302,8 @@ class SweepResult:
                  f"({self.time_s:.2f} s, {1e3 * js['sweep']['time_per_variant_s']:.1f} ms/variant, {self.executor})"]
         for n, r in js["parameters"].items():
             if r:
-                lines.append(f"  {n:<24} {r['min']:.6g} .. {r['max']:.6g}")
+                lines.append(f"  {n:<24} {format_quantity(r['min'], self.unit(n), 6)} .. "
+                             f"{format_quantity(r['max'], self.unit(n), 6)}")
         return "\n".join(lines)
 
 
