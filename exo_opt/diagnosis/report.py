@@ -22,6 +22,7 @@ import numpy as np
 
 from exo_opt import effects as fx
 from exo_opt.signals import residuals as rs
+from exo_opt.config import unit_label
 from exo_opt.io import savefig_atomic, write_json
 from exo_opt.diagnosis import signatures as sg
 from exo_opt.diagnosis.search import Diagnosis
@@ -65,7 +66,27 @@ def to_json(d: Diagnosis) -> dict:
         "history": d.history,
         "fit_decimation": d.decimate,
         "timings_s": d.timings,
+        "units": units(d),
     }
+
+
+def units(d: Diagnosis) -> dict[str, str]:
+    """The ``units`` map of diagnosis.json: ``"<field>.<name>": SI unit`` for the effect
+    parameters (and their standard errors), the per-channel RMS and noise floors, the nominal
+    parameters and the stage timings."""
+    cu = d.plant.channel_units
+    out = {}
+    for name in d.final.names:
+        for p in fx.effect_class(name).parameters:
+            out[f"effects.{name}.{p.name}"] = unit_label(p.unit) or "1"
+    for f in ("rms_before", "rms_after", "noise_floor", "noise_floor_spectrum"):
+        out.update({f"{f}.{c}": unit_label(cu.get(c, "")) for c in d.plant.channels})
+    nominal_units = {p.name: p.unit for p in d.plant.nominal_defaults()}
+    for k in d.final.theta:
+        if "." not in k or k.split(".", 1)[0] not in fx.available():
+            out[f"nominal_parameters.{k}"] = unit_label(nominal_units.get(k, ""))
+    out.update({f"timings_s.{k}": "s" for k in d.timings if k != "solves"})
+    return out
 
 
 def _fmt(v: float, unit: str) -> str:

@@ -47,6 +47,7 @@ from exo_opt.diagnosis.rigid_body import (Conditioning, JointPlant, acceleration
                                           direction_column, resample_uniform, rigid_column, velocity_column)
 from exo_opt.diagnosis.search import Diagnosis, DiagnosisSettings, Workflow
 from exo_opt.errors import DataError, ProblemError, UnknownName
+from exo_opt.config import unit_label
 from exo_opt.diagnosis.rigid_body_figures import word
 from exo_opt.signals.conditioning import lowpass
 
@@ -389,8 +390,23 @@ class RigidBodyDiagnosis:
             "conditioning": self.conditioning,
             "joints": per,
             "units": {"rms_before": "N m (N for prismatic joints)", "rms_after": "N m (N for prismatic joints)",
-                      "noise_floor": "N m (N for prismatic joints)", "time": "s"},
+                      "noise_floor": "N m (N for prismatic joints)", "time": "s", **self.units()},
         }
+
+    def units(self) -> dict[str, str]:
+        """Per-joint entries of the ``units`` map: ``rms_before.<joint>`` (and ``rms_after``,
+        ``noise_floor``) in N·m, or N for prismatic joints, and the fitted effect parameters
+        ``effects.<joint>.<effect>.<parameter>``."""
+        out = {}
+        for r in self.joints:
+            if r.diagnosis is None:
+                continue
+            u = "N" if r.plant.unit == "N" else "N·m"
+            out.update({f"{f}.{r.joint}": u for f in ("rms_before", "rms_after", "noise_floor")})
+            for n in r.diagnosis.final.names:
+                for p in fx.effect_class(n).parameters:
+                    out[f"effects.{r.joint}.{word(n)}.{p.name}"] = unit_label(p.unit) or "1"
+        return out
 
     def summary(self) -> str:
         lines = []

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exo_opt.config import format_quantity, unit_label
 from exo_opt.errors import ProblemError
 from exo_opt.experiment import criteria, selection
 from exo_opt.experiment.fisher import Z95, FisherModel
@@ -118,7 +119,10 @@ class ExperimentDesign:
                         "what": "RMS over the validation poses of the predicted 95 % half-width",
                         "units": self.target_units},
             "solver": self.solver,
-            "units": {"parameters": self.units, "time": "s", "criterion": "1"},
+            "units": {"parameters": self.units, "time": "s", "criterion": "1",
+                      **{f"parameters.{n}": unit_label(self.units.get(n, "")) for n in self.names},
+                      **{f"targets.{c}": unit_label(self.target_units.get(c, "")) for c in self.targets_default},
+                      "solver.time_s": "s"},
         }
         if self.baseline:
             out["baseline"] = self.baseline
@@ -128,6 +132,7 @@ class ExperimentDesign:
             out["limits"] = {"q_min": list(self.limits.lower), "q_max": list(self.limits.upper),
                              "speed_max": self.limits.speed_max, "duration_max": self.limits.duration_max,
                              "rate": self.limits.rate}
+            out["units"].update({"limits.duration_max": "s", "limits.rate": "Hz"})
         return out
 
     def rests_on_prior(self, se: np.ndarray) -> list[str]:
@@ -137,21 +142,18 @@ class ExperimentDesign:
     def summary(self) -> str:
         lines = [f"experiment design for '{self.problem_name}': {self.design}, criterion {self.criterion}, "
                  f"{self.samples} samples",
-                 f"  criterion: default {self.cost_default:.4g} -> designed {self.cost_designed:.4g}"]
+                 f"  criterion (dimensionless): default {self.cost_default:.4g} -> designed {self.cost_designed:.4g}"]
         if self.baseline:
             lines.append(f"  greedy D-optimal baseline: criterion {self.baseline['criterion']:.4g}, "
                          f"{self.baseline['time_s']:.2f} s")
         lines.append(f"  {'parameter':<14} {'95 % half-width default':>24} {'designed':>12}")
         for n, u, a, b in zip(self.names, [self.units.get(n, "") for n in self.names], self.se_default,
                               self.se_designed):
-            f = 1e3 if u == "m" else 1.0
-            uu = "mm" if u == "m" else u
-            lines.append(f"  {n:<14} {Z95 * a * f:>21.3f} {uu:<2} {Z95 * b * f:>9.3f} {uu}")
+            lines.append(f"  {n:<14} {format_quantity(Z95 * a, u):>24} {format_quantity(Z95 * b, u):>12}")
         for c in self.targets_default:
             u = self.target_units.get(c, "")
-            f, uu = (1e3, "mm") if u == "m" else ((np.degrees(1.0), "deg") if u == "rad" else (1.0, u))
-            lines.append(f"  target {c:<7} {self.targets_default[c] * f:>21.3f} {uu:<3} "
-                         f"{self.targets_designed[c] * f:>8.3f} {uu}")
+            lines.append(f"  target {c:<7} {format_quantity(self.targets_default[c], u):>24} "
+                         f"{format_quantity(self.targets_designed[c], u):>12}")
         rest = self.rests_on_prior(self.se_designed)
         if rest:
             lines.append(f"  left to the prior by the design (local linearization): {', '.join(rest)}")

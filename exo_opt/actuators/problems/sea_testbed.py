@@ -183,7 +183,13 @@ def parse_effects(specs: list[str]) -> list[fx.Effect]:
 
 
 def effects_summary(effs: list[fx.Effect]) -> str:
-    return ", ".join(repr(e) for e in effs) if effs else "none (nominal)"
+    """``backlash (c_r = 3 deg, c_l = -3 deg), ...`` — the effects switched on, with units."""
+    from exo_opt.config import format_quantity
+
+    if not effs:
+        return "none (nominal)"
+    return ", ".join(f"{e.name} (" + ", ".join(f"{p.name} = {format_quantity(e.values[p.name], p.unit)}"
+                                              for p in e.parameters) + ")" for e in effs)
 
 
 __all__ = ["SEATestbed", "load", "parse_effects", "effects_summary"]
