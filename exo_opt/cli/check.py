@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from exo_opt.config import format_quantity, format_range
+
 
 def run(args) -> int:
     import contextlib
     import sys
 
+    from exo_opt.errors import ExoOptError
     from exo_opt.io import write_json
 
+    if args.samples < 1:
+        raise ExoOptError(f"--samples {args.samples}: expected a positive integer (configurations to close)")
     if args.json == "-":  # the JSON report goes to standard output, the text to stderr
         with contextlib.redirect_stdout(sys.stderr):
             report = _run(args)
@@ -40,12 +45,15 @@ def _run(args) -> dict:
     if s["parameters"]:
         print(f"  parameters ({len(s['parameters'])}):")
         for p in s["parameters"]:
-            print(f"    {p['name']:<8} {p['nominal']:+.4g} {p['unit']} in [{p['lower']:+.4g}, {p['upper']:+.4g}]"
-                  f" σ {p['std']:.3g} ({p['side']}) -> {', '.join(p['targets'])}")
+            print(f"    {p['name']:<8} {format_quantity(p['nominal'], p['unit'], signed=True)} in "
+                  f"{format_range(p['lower'], p['upper'], p['unit'])} σ {format_quantity(p['std'], p['unit'], 3)}"
+                  f" ({p['side']}) -> {', '.join(p['targets'])}")
     for sp in s["springs"]:
-        print(f"  spring on {sp['joint']}: {sp['stiffness']} (rest {sp['rest']})")
+        u = system.coordinate_unit(sp["joint"])
+        print(f"  spring on {sp['joint']}: {format_quantity(sp['stiffness'], 'N m/rad' if u == 'rad' else 'N/m')}"
+              f" (rest {format_quantity(sp['rest'], u)})")
     report = {"model": s, "reference_residual": ref.residual}
-    print(f"  closure at the nominal configuration: residual {ref.residual:.2e} "
+    print(f"  closure at the nominal configuration: residual {ref.residual:.2e} (m; rad for angular rows) "
           f"({ref.iterations} iterations, condition {ref.condition_number:.3g})")
     if system.loops:
         solver = ClosureSolver(system)
@@ -65,7 +73,7 @@ def _run(args) -> dict:
             worst = max(worst, float(np.max(np.abs(system.loop_residual(st.q)))))
             n_lim += not system.limit_violations(st.q)
         print(f"  sample of {args.samples} configurations: {closed} closed "
-              f"(max loop residual {worst:.2e}), {n_lim} within all joint limits")
+              f"(max loop residual {worst:.2e}; m, rad for angular rows), {n_lim} within all joint limits")
         report["sample"] = {"n": args.samples, "closed": closed, "max_residual": worst, "within_limits": n_lim}
     return report
 

@@ -113,7 +113,7 @@ def summary(d: Diagnosis) -> str:
     parts = []
     for c in d.plant.channels:
         s, u = _screen(units.get(c, ""))
-        parts.append(f"{c} RMS {rb[c] * s:.3g} → {ra[c] * s:.3g} {u}, noise {d.sigma[c] * s:.3g}")
+        parts.append(f"{c} RMS {rb[c] * s:.3g} {u} → {ra[c] * s:.3g} {u}, noise {d.sigma[c] * s:.3g} {u}")
     lines.append("; ".join(parts))
     for n, r in d.untested.items():
         lines.append(f"not tested: {n} ({r})")
