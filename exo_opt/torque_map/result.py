@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exo_opt.config import format_quantity, format_range, unit_label
 from exo_opt.errors import InputFileError, ProblemError, UnknownName
 from exo_opt.io import atomic_path, to_jsonable
 
@@ -247,7 +248,11 @@ class TorqueMapResult:
         self.files: list[str] = []
 
     def to_json(self) -> dict:
-        return {"status": self.status, **self.map.summary(), "compute_time_s": self.seconds, "files": self.files}
+        s = self.map.summary()
+        units = {**{f"axes.{a['name']}": unit_label(a["unit"]) for a in s["axes"]},
+                 **{f"ranges.{k}": unit_label("1" if r["unit"] == "-" else r["unit"]) for k, r in s["ranges"].items()},
+                 "compute_time_s": "s"}
+        return {"status": self.status, **s, "compute_time_s": self.seconds, "files": self.files, "units": units}
 
     def write(self, out_dir: str | Path) -> None:
         from exo_opt.io import write_json
@@ -264,10 +269,12 @@ class TorqueMapResult:
 
     def summary(self) -> str:
         s = self.map.summary()
+        axes = ", ".join(f"{a['name']} {format_range(a['lower'], a['upper'], a['unit'])}" for a in s["axes"])
         lines = [f"{s['system']} {s['kind']} torque map: grid {' x '.join(map(str, s['grid']))} "
-                 f"({', '.join(a['name'] for a in s['axes'])}), {s['valid']}/{s['points']} valid, "
-                 f"{s['singular']} singular, {self.seconds:.2f} s"]
+                 f"({axes}), {s['valid']}/{s['points']} valid, {s['singular']} singular, {self.seconds:.2f} s"]
         for k, r in s["ranges"].items():
             if r["min"] is not None:
-                lines.append(f"  {k:<22} {r['min']:+.4g} .. {r['max']:+.4g} {r['unit']}")
+                u = "1" if r["unit"] == "-" else r["unit"]
+                lines.append(f"  {k:<22} {format_quantity(r['min'], u, signed=True)} .. "
+                             f"{format_quantity(r['max'], u, signed=True)}")
         return "\n".join(lines)
