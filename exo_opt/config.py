@@ -182,11 +182,13 @@ def screen_unit(unit: str | None) -> tuple[float, str]:
     return SCREEN_UNITS.get(unit, (1.0, unit))
 
 
-def format_quantity(value, unit: str | None, digits: int = 4, signed: bool = False) -> str:
+def format_quantity(value, unit: str | None, digits: int = 4, signed: bool = False,
+                    decimals: int | None = None) -> str:
     """An SI value (a number or a sequence of numbers) in ``unit`` as text for people, in
     screen units (:func:`screen_unit`): ``format_quantity(0.0481, "rad") == "2.756 deg"``,
     ``format_quantity(0.008, "m") == "8 mm"``; ``digits`` significant digits; None or NaN
-    is ``-``; a sequence is ``[a, b] unit``."""
+    is ``-``; a sequence is ``[a, b] unit``; ``decimals`` (instead of ``digits``): a fixed
+    number of decimals in screen units (``format_quantity(0.5, "rad", decimals=1) == "28.6 deg"``)."""
     f, u = screen_unit(unit)
     sign = "+" if signed else ""
 
@@ -198,7 +200,7 @@ def format_quantity(value, unit: str | None, digits: int = 4, signed: bool = Fal
         if not math.isfinite(x):
             return "-" if math.isnan(x) else f"{'-' if x < 0 else sign}inf"
         v = x * f
-        text = f"{v:{sign}.{digits}g}"
+        text = f"{v:{sign}.{decimals}f}" if decimals is not None else f"{v:{sign}.{digits}g}"
         return text.replace("-", "", 1) if float(text) == 0 else text  # never "-0 deg"
 
     if isinstance(value, (list, tuple)) or (hasattr(value, "ndim") and getattr(value, "ndim", 0) > 0):

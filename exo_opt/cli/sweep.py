@@ -42,7 +42,24 @@ def run_sweep(system, axes, fixed, n, out: Path, html: bool, progress: bool = Tr
     res.write_csv(out / "sweep.csv")
     summary = res.summary()
     summary["axes"] = [{"name": a.name, "lower": a.lower, "upper": a.upper, "n": a.n} for a in spec.axes]
+    closed = {}
+    for name in res.outputs:
+        col = res.column(name)[res.closed]
+        closed[name] = [float(np.min(col)), float(np.max(col))] if col.size else [None, None]
+    summary["range_closed"] = closed  # over every closed point, limits or not [rad / m]
+    limited: dict[str, int] = {}
+    for k in np.flatnonzero(res.closed & ~res.in_limits):
+        for n, *_ in system.limit_violations(res.Q[k]):
+            limited[n] = limited.get(n, 0) + 1
+    summary["outside_limits"] = dict(sorted(limited.items(), key=lambda kv: -kv[1]))  # joint: closed points
+    summary["units"] = {**{f"range_of_motion_rad.{n}": system.coordinate_unit(n) for n in res.outputs},
+                        **{f"range_closed.{n}": system.coordinate_unit(n) for n in res.outputs},
+                        **{f"axes.{a.name}": system.coordinate_unit(a.name) for a in spec.axes}}
     files = sweep_figures(res, system, out)
+    if len(spec.axes) == 1:  # the heat maps need two axes; one axis: the same figures as curves
+        from exo_opt.model.sweep_lines import sweep_line_figures
+
+        files += sweep_line_figures(res, system, out)
     if html:
         from exo_opt.model.viewer import write_html
 
@@ -57,13 +74,34 @@ def run_sweep(system, axes, fixed, n, out: Path, html: bool, progress: bool = Tr
 
 
 def print_summary(summary: dict) -> None:
+    """The sweep in words: per limb output its range of motion over the valid points (closed
+    and within every joint limit); where that range is empty or a single value, why — the
+    output moves over the closed points but other joints leave their limits, or it does not
+    move with the swept coordinates at all."""
+    from exo_opt.config import format_quantity
+
+    units = summary.get("units", {})
+    swept = ", ".join(a["name"] for a in summary.get("axes", []))
     print(f"{summary['system']}: {summary['points']} grid points, {summary['closed']} closed, "
           f"{summary['valid']} within joint limits")
-    for k, (lo, hi) in summary["range_of_motion_deg"].items():
-        if hi - lo > 1e-6:
-            print(f"  {k:<6} range of motion {lo:7.1f} .. {hi:7.1f} deg")
+    limited = summary.get("outside_limits", {})
+    if limited:
+        print(f"  outside joint limits at {summary['closed'] - summary['valid']} closed point(s): "
+              + ", ".join(f"{n} ({c} points)" for n, c in limited.items()))
+    for k, (lo, hi) in summary["range_of_motion_rad"].items():
+        u = units.get(f"range_of_motion_rad.{k}", "rad")
+        q = lambda v: format_quantity(v, u, decimals=1)  # noqa: E731
+        clo, chi = summary.get("range_closed", {}).get(k, [None, None])
+        if summary["valid"] >= 2 and hi - lo > 1e-9:
+            print(f"  {k:<6} range of motion {q(lo)} .. {q(hi)}")
+        elif clo is not None and chi - clo > 1e-9:
+            print(f"  {k:<6} moves {q(clo)} .. {q(chi)} over the closed points, but within every joint limit at "
+                  f"{summary['valid']} point(s) only: no range of motion (--fixed or a second --axis moves the "
+                  f"other coordinates)")
+        elif clo is not None:
+            print(f"  {k:<6} constant ({q(clo)}): it does not move with the swept coordinate(s) {swept}")
         else:
-            print(f"  {k:<6} constant ({lo:.1f} deg): its independent coordinate is not swept")
+            print(f"  {k:<6} no closed configuration on the grid")
     for f in summary["files"]:
         print(f"  wrote {f}")
 

@@ -43,18 +43,43 @@ def write_series(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
     return Path(path)
 
 
+# unit suffixes of report keys (names say units): checked in this order
+_SUFFIX_UNITS = (("_percent", "%"), ("_rad_s", "rad/s"), ("_Nm", "N·m"), ("_rad", "rad"), ("_hz", "Hz"),
+                 ("_Hz", "Hz"), ("_s", "s"), ("_N", "N"), ("_m", "m"))
+
+
+def units_by_name(obj, prefix: str = "") -> dict[str, str]:
+    """``{"<path>": SI unit}`` for every key of a nested report whose name ends in a unit
+    suffix (``rms_Nm`` → N·m, ``bandwidth_hz`` → Hz, ``time_s`` → s, ``*_percent`` → %, ...);
+    the unit holds for the value and everything inside it."""
+    out = {}
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            path = f"{prefix}{k}"
+            unit = next((u for sfx, u in _SUFFIX_UNITS if str(k).endswith(sfx)), None)
+            if unit is not None:
+                out[path] = unit
+            else:
+                out.update(units_by_name(v, path + "."))
+    return out
+
+
 class ClosedLoopResult:
     """A closed-loop study: ``report`` (JSON-able dict), ``series`` (name -> columns for the
-    CSV), ``figures`` (callables writing PNGs into a folder), ``lines`` for the terminal."""
+    CSV), ``figures`` (callables writing PNGs into a folder), ``lines`` for the terminal;
+    ``units``: SI units of report entries whose key names no unit (merged with those that do,
+    :func:`units_by_name`, into the ``units`` map of the JSON)."""
 
     status = "ok"
 
-    def __init__(self, report: dict, series: dict, figures: list, lines: list[str]):
+    def __init__(self, report: dict, series: dict, figures: list, lines: list[str], units: dict | None = None):
         self.report, self.series, self.figures, self.lines = report, series, figures, lines
+        self.units = dict(units or {})
         self.files: list[str] = []
 
     def to_json(self) -> dict:
-        return {"status": self.status, **self.report, "files": self.files}
+        return {"status": self.status, **self.report, "files": self.files,
+                "units": {**units_by_name(self.report), **self.units}}
 
     def write(self, out_dir: str | Path) -> None:
         out = Path(out_dir)

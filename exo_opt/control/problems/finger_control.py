@@ -227,7 +227,9 @@ class FingerControl:
         figs = [fig]
         if "bandwidth" in self.table:
             figs.append(self._bandwidth(plant, report, lines))
-        return ClosedLoopResult(report, series, figs, lines)
+        return ClosedLoopResult(report, series, figs, lines,
+                                units={"dt": "s", "plant.rest_finger_angles": "rad", "plant.rest_exo_angles": "rad",
+                                       "plant.inertia": "kg·m²"})
 
     def _bandwidth(self, plant: FingerPlant, report: dict, lines: list):
         """Locked-joint SEA chirps (exo_opt.control.finger_bandwidth); returns the Bode figure."""

@@ -120,7 +120,10 @@ class HipSEAControl:
         figs = [fig_steps, fig_pend]
         if self.bandwidth is not None:
             figs.append(self._bandwidth(report, lines, series))
-        return ClosedLoopResult(report, series, figs, lines)
+        return ClosedLoopResult(report, series, figs, lines,
+                                units={**{f"{t}.{k}": "N·m" for t in ("pendulum", "seed_pendulum")
+                                          for k in ("peak_error", "rms_error", "rms_error_after_release")},
+                                       "locked_output_spectral_radius": "1"})
 
     def _bandwidth(self, report: dict, lines: list, series: dict):
         """Chirp experiments (exo_opt.control.hip_bandwidth): fills report and lines, returns the Bode figure."""
