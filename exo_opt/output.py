@@ -266,4 +266,4 @@ def progress_bar(iterable=None, *, total: int | None = None, desc: str | None = 
     except (AttributeError, ValueError):  # closed or not a file
         tty = False
     return tqdm(iterable, total=total, desc=desc, unit=unit, leave=False, file=stream,
-                disable=not (enabled and tty), dynamic_ncols=True)
+                disable=not (enabled and tty))

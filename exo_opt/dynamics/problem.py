@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exo_opt.config import unit_label
 from exo_opt.signals.recording import Recording
 from exo_opt.dynamics.identification import (FRICTION_TERMS, FrictionModel, Identification, identify,
                                              make_setup)
@@ -335,7 +336,7 @@ class RigidBodyIdentificationResult:
             "data": self.source,
             "parameters": {st.names[k]: float(x[k]) for k in range(len(st.names))
                            if k < ni or st.fit[(k - ni) // nt]},
-            "units": units,
+            "units": {**units, **{f"parameters.{n}": unit_label(u) for n, u in units.items()}, "solver.time_s": "s"},
             "base_parameters": {"expressions": exprs, "ours": base.project(x), "baseline": idn.beta_baseline},
             "friction": friction,
             "baseline_friction": base_friction,

@@ -46,7 +46,7 @@ from exo_opt.errors import ProblemError
 from exo_opt.output import progress_bar
 from exo_opt.problems import RunOptions
 from exo_opt.control.problems import readers as C
-from exo_opt.config import check_keys, number, numbers
+from exo_opt.config import check_keys, format_quantity, number, numbers
 
 KEYS = {"kind", "model", "controller", "name", "dt", "joints", "zero_angles", "newton_iterations",
         "controller_parameters", "sea", "gains", "reactions", "qp", "plant", "trajectory", "variants", "seed",
@@ -226,12 +226,12 @@ class FingerControl:
 
         figs = [fig]
         if "bandwidth" in self.table:
-            figs.append(self._bandwidth(plant, report, lines))
+            figs.append(self._bandwidth(plant, report, lines, options.progress))
         return ClosedLoopResult(report, series, figs, lines,
                                 units={"dt": "s", "plant.rest_finger_angles": "rad", "plant.rest_exo_angles": "rad",
                                        "plant.inertia": "kg·m²"})
 
-    def _bandwidth(self, plant: FingerPlant, report: dict, lines: list):
+    def _bandwidth(self, plant: FingerPlant, report: dict, lines: list, progress: bool = True):
         """Locked-joint SEA chirps (exo_opt.control.finger_bandwidth); returns the Bode figure."""
         from exo_opt.control.bandwidth import Chirp, plot_bode
         from exo_opt.control.finger_bandwidth import SEED_BANDWIDTH_MIN_HZ, SEED_FIT_PERCENT, finger_sea_bandwidth
@@ -246,9 +246,12 @@ class FingerControl:
         prog = exo_torque_program(spec, f"{self.name}_sea")
         tm = number(self.plant_table, "motor_time_constant", where, 0.005)
         runs = {"nominal": list(spec.seas)}
+        shown = {"nominal": "nominal"}
         if "plant_backlash" in bw:
             c = numbers(bw, "plant_backlash", where, 2)
             runs[f"unmodelled backlash {c[0]:g} / {c[1]:g} rad"] = [s.with_backlash(c[0], c[1]) for s in spec.seas]
+            shown[f"unmodelled backlash {c[0]:g} / {c[1]:g} rad"] = (f"unmodelled backlash {format_quantity(c[0], 'rad', 3)}"
+                                                                    f" / {format_quantity(c[1], 'rad', 3)}")
         report["bandwidth_chirp"] = {"amplitude_Nm": chirp.amplitude, "f0_hz": chirp.f0, "f1_hz": chirp.f1,
                                      "duration_s": chirp.duration, "kind": chirp.kind,
                                      "condition": "exoskeleton joints locked, SEA torque controller (eq. 8)"}
@@ -257,18 +260,22 @@ class FingerControl:
         responses = {}
         lines.append(f"  locked-joint SEA chirp {chirp.f0:g}-{chirp.f1:g} Hz, {chirp.amplitude:g} N m ({chirp.kind}); "
                      f"seed: > {SEED_BANDWIDTH_MIN_HZ:g} Hz, second-order fit {SEED_FIT_PERCENT:g} %")
+        bar = progress_bar(total=len(runs), desc="bandwidth", unit="run", enabled=progress)
         for label, seas in runs.items():
+            bar.set_postfix_str(shown[label])
             st = finger_sea_bandwidth(prog, seas, spec.zero_angles, plant.actuated, chirp, spec.dt, tm)
+            bar.update(1)
             key = "bandwidth_hz" if label == "nominal" else f"bandwidth_hz ({label})"
             report[key] = {a: (v if np.isfinite(v) else None) for a, v in st["bandwidth_hz"].items()}
             report["second_order_fit" if label == "nominal" else f"second_order_fit ({label})"] = st["second_order"]
             for a in plant.actuated:
                 v = st["bandwidth_hz"][a]
                 so = st["second_order"][a]
-                lines.append(f"    {label:<34} {a}: {fmt(v) if np.isfinite(v) else '> ' + fmt(chirp.f1)} Hz, "
+                lines.append(f"    {shown[label]:<34} {a}: {fmt(v) if np.isfinite(v) else '> ' + fmt(chirp.f1)} Hz, "
                              f"second-order fit {so['fit_percent']:.1f} % (f_n {so['fn_hz']:.3g} Hz, "
                              f"zeta {so['zeta']:.2g})")
                 responses[f"{a}, {label}"] = st["responses"][a]
+        bar.close()
 
         def fig_bode(out):
             return plot_bode(out / "bode.png", responses, f"{plant.system.name}: SEA torque / chirp, joints locked")
