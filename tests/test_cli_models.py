@@ -91,7 +91,8 @@ def test_bad_model_cli_one_line_nonzero_exit(tmp_path, case, capsys):
 def test_configuration_outside_joint_limits(tmp_path, capsys):
     code = main(["view", str(FINGER), "--config", "exo_mcp=3.0", "--html", str(tmp_path / "x.html")])
     err = capsys.readouterr().err
-    assert code != 0 and "outside joint limits: exo_mcp=3" in err and "[-0.35, 1.6]" in err
+    assert code != 0 and "outside joint limits: exo_mcp=171.9 deg not in [-20.05 deg, 91.67 deg]" in err
+    assert "give a unit, e.g. 20deg" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x.html").exists()
     s = System.from_urdf(FINGER)
     with pytest.raises(OutsideJointLimits):

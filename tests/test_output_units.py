@@ -165,3 +165,41 @@ def test_one_axis_sweep_message_and_figures(capsys, tmp_path):
     lo, hi = summary["range_closed"]["mcp"]
     assert hi - lo > 0.5  # the closed points move mcp by tens of degrees
     assert summary["units"]["range_closed.mcp"] == "rad"
+
+
+def test_closed_loop_json_units(capsys, tmp_path):
+    rc, out, _ = run(capsys, "closed-loop", ROOT / "problems/cable_tension.toml", "--out", tmp_path / "c")
+    assert rc == 0 and " N" in out
+    data = json.loads((tmp_path / "c/closed_loop.json").read_text())
+    assert data["units"]["tension_range_N"] == "N" and data["units"]["max_residual_solved_Nm"] == "N·m"
+    assert "status" in data and "files" in data
+
+
+def test_units_by_name_reads_the_key_suffixes():
+    from exo_opt.control.report import units_by_name
+
+    report = {"runs": {"a": {"mcp": {"rms_Nm": 1.0, "normalized_rms_percent": 2.0}, "samples": 3}},
+              "bandwidth_hz": {"0.5": 3.0}, "duration_s": 1.0, "speed_rad_s": 2.0, "flags": {"x": 1}}
+    u = units_by_name(report)
+    assert u == {"runs.a.mcp.rms_Nm": "N·m", "runs.a.mcp.normalized_rms_percent": "%", "bandwidth_hz": "Hz",
+                 "duration_s": "s", "speed_rad_s": "rad/s"}
+
+
+def test_diagnosis_units_map_covers_effect_parameters_and_channels():
+    from types import SimpleNamespace
+
+    from exo_opt import effects as fx
+    from exo_opt.calibration.parameters import ParameterDefault
+    from exo_opt.diagnosis.report import units
+
+    plant = SimpleNamespace(channels=["q", "tau"], channel_units={"q": "rad", "tau": "N m"},
+                            nominal_defaults=lambda: [ParameterDefault("k", 1.0, 0.0, 2.0, 1.0, "N m/rad")])
+    theta = {"k": 1.0, "backlash.c_r": 0.05, "backlash.c_l": -0.05}
+    d = SimpleNamespace(plant=plant, final=SimpleNamespace(names=["backlash"], theta=theta),
+                        timings={"search": 1.0, "solves": 3})
+    u = units(d)
+    for p in fx.effect_class("backlash").parameters:
+        assert u[f"effects.backlash.{p.name}"] == "rad"
+    assert u["rms_before.q"] == "rad" and u["rms_after.tau"] == "N·m" and u["noise_floor.tau"] == "N·m"
+    assert u["nominal_parameters.k"] == "N·m/rad"
+    assert u["timings_s.search"] == "s" and "timings_s.solves" not in u
