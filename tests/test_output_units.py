@@ -101,6 +101,10 @@ def test_simulate_summary_effects_in_degrees(capsys, tmp_path):
     assert rc == 0
     assert "backlash (c_r = 3 deg, c_l = -3 deg)" in out
     assert "0.0523599" not in out
+    rc, out, err = run(capsys, "simulate", ROOT / "problems/sea_testbed.toml", "--effect", "backlash=3",
+                       "--out", tmp_path / "bad.csv")
+    assert rc != 0 and err.count("\n") == 1 and not (tmp_path / "bad.csv").exists()
+    assert "c_r = 171.9 deg outside [0 deg, 28.65 deg]" in err and "give a unit, e.g. 3deg" in err
 
 
 # ------------------------------------------------------------------ item 2: units maps

@@ -40,6 +40,7 @@ import pinocchio as pin
 from exo_opt.actuators import BowdenSEA
 from exo_opt.model.closure import ClosureSolver
 from exo_opt.errors import ProblemError
+from exo_opt.config import format_quantity, format_range
 from exo_opt.human.passive_torque import PassiveJointTorque, finger_passive_torques
 from exo_opt.model.kinematics import ClosedChain
 from exo_opt.model.statics import Statics
@@ -177,8 +178,11 @@ class FingerSpringSizing(BuildsNLP):
         for k in range(len(t)):
             bad = sysm.limit_violations(Q[k])
             if bad:
-                raise ProblemError(f"task posture {np.degrees(theta[k]).round(1).tolist()} deg puts {bad[0][0]} = "
-                                   f"{bad[0][1]:.3g} outside [{bad[0][2]:.3g}, {bad[0][3]:.3g}]; reduce the motion amplitude")
+                n, v, lo, hi = bad[0]
+                u = sysm.coordinate_unit(n)
+                raise ProblemError(f"task posture {np.degrees(theta[k]).round(1).tolist()} deg puts {n} = "
+                                   f"{format_quantity(v, u, 3)} outside {format_range(lo, hi, u, 3)}; "
+                                   "reduce the motion amplitude")
         solver = ClosureSolver(sysm)
         statics = Statics(sysm, solver)
         dtheta = _spectral_derivative(theta, T)

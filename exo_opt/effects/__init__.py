@@ -99,7 +99,12 @@ class Effect:
         for p in self.parameters:
             v = self.values[p.name]
             if not (p.lower <= v <= p.upper):
-                raise InvalidValue(f"{self.name}.{p.name} = {v:g} {p.unit} outside [{p.lower:g}, {p.upper:g}]")
+                from exo_opt.config import format_quantity, format_range
+
+                hint = {"rad": " (give a unit, e.g. 3deg; plain numbers are SI)",
+                        "s": " (give a unit, e.g. 5ms; plain numbers are SI)"}.get(p.unit, "")
+                raise InvalidValue(f"{self.name}.{p.name} = {format_quantity(v, p.unit)} outside "
+                                   f"{format_range(p.lower, p.upper, p.unit)}{hint}")
 
     @property
     def parameter_names(self) -> list[str]:
