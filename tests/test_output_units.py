@@ -23,6 +23,17 @@ ROOT = Path(__file__).resolve().parents[1]
 FRAMES = ("\r", "\x1b[")
 
 
+def terminal() -> tuple[int, int]:
+    """(master, slave) of a pseudo-terminal 80 columns wide (a fresh one reports 0 columns)."""
+    import fcntl
+    import struct
+    import termios
+
+    master, slave = os.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
+    return master, slave
+
+
 def run(capsys, *argv):
     rc = main([str(a) for a in argv])
     out, err = capsys.readouterr()
@@ -59,7 +70,7 @@ def test_progress_bar_off_on_a_pipe_on_on_a_terminal():
         list(bar)
     with os.fdopen(r) as f:
         assert f.read() == ""
-    master, slave = os.openpty()
+    master, slave = terminal()
     with os.fdopen(slave, "w") as tty:
         bar = progress_bar(total=3, desc="x", stream=tty)
         assert not bar.disable
@@ -207,3 +218,33 @@ def test_diagnosis_units_map_covers_effect_parameters_and_channels():
     assert u["rms_before.q"] == "rad" and u["rms_after.tau"] == "N·m" and u["noise_floor.tau"] == "N·m"
     assert u["nominal_parameters.k"] == "N·m/rad"
     assert u["timings_s.search"] == "s" and "timings_s.solves" not in u
+
+
+def test_sweep_bar_on_a_terminal_only(tmp_path):
+    """stderr a terminal: the bar is drawn there; stdout a pipe: result lines without frames."""
+    import subprocess
+    import sys
+
+    master, slave = terminal()
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "exo_opt.cli", "sweep", str(ROOT / "urdf/index_finger_exo.urdf"),
+                             "--n", "9", "--out", str(tmp_path / "s")], stdout=subprocess.PIPE, stderr=slave,
+                            env=env, text=True)
+    os.close(slave)
+    shown = b""
+    while True:
+        ready, _, _ = select.select([master], [], [], 120.0)
+        if not ready:
+            break
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # the child closed its terminal
+            break
+        if not chunk:
+            break
+        shown += chunk
+    out, _ = proc.communicate(timeout=120)
+    os.close(master)
+    assert proc.returncode == 0
+    assert b"sweep:" in shown and b"\r" in shown
+    assert "range of motion" in out and "\r" not in out and "\x1b[" not in out
