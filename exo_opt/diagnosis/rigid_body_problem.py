@@ -426,7 +426,7 @@ class RigidBodyDiagnosis:
                                  for p in fx.effect_class(n).parameters)
                 names.append(f"{word(n)} ({vals})")
             lines.append(f"{r.joint}: " + ("; ".join(names) if names else "no effect named") +
-                         f"; RMS {d.nominal.rms()[c]:.3g} → {d.final.rms()[c]:.3g} {u}, noise {d.sigma[c]:.3g} {u}"
+                         f"; RMS {d.nominal.rms()[c]:.3g} {u} → {d.final.rms()[c]:.3g} {u}, noise {d.sigma[c]:.3g} {u}"
                          f" [{d.verdict}]")
             for e, a, v in d.ambiguous:
                 lines.append(f"  ambiguous: {word(e)} or {word(a)} explain {r.joint} equally (ΔBIC {v:+.1f})")
