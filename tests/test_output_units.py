@@ -139,12 +139,15 @@ def test_calibrate_summary_and_result_units(capsys, tmp_path):
 
 
 def test_design_summary_units_and_print_without_out(capsys, tmp_path):
-    rc, out, _ = run(capsys, "design", ROOT / "problems/exofing_link_design.toml", "--out", tmp_path / "d")
+    rc, out, _ = run(capsys, "design", ROOT / "problems/finger_spring_sizing.toml", "--out", tmp_path / "d")
     assert rc == 0
-    assert "l_D0D                    15 mm" in out and "peak_motor_torque" in out and "N·m" in out
+    k_mcp = next(line.split() for line in out.splitlines() if line.split()[:1] == ["k_MCP"])
+    assert k_mcp[2] == "N/m" and float(k_mcp[1]) == pytest.approx(5201, rel=0.01)  # the seed's 5201 N/m
+    assert "k_PIP_catalogue" in out
     data = json.loads((tmp_path / "d/result.json").read_text())
     _units_cover_parameters(data)
-    assert data["units"]["parameters.l_AB"] == "m" and data["units"]["parameters.peak_motor_torque"] == "N·m"
+    assert data["units"]["parameters.k_MCP"] == "N/m" and data["units"]["parameters.k_PIP_catalogue"] == "N/m"
+    assert data["units"]["requirements.phi_min"] == "rad" and data["units"]["solver.time_s"] == "s"
     rc, out, _ = run(capsys, "design", ROOT / "problems/finger_spring_sizing.toml", "--print")
     assert rc == 0 and "DesignNLP" in out and "[50 N/m, 20000 N/m]" in out
     assert "deg" in out  # requirements in degrees
