@@ -177,9 +177,9 @@ def unit_label(unit: str | None) -> str:
 def screen_unit(unit: str | None) -> tuple[float, str]:
     """(factor, unit) that turn an SI value in ``unit`` into what a person reads:
     ``value_shown = factor · value_SI`` (rad → deg, m → mm, rad/s → deg/s, N m → N·m, ...);
-    an unknown unit is shown as it is (factor 1)."""
+    any other unit is shown in SI (factor 1), written as in :func:`unit_label`."""
     unit = (unit or "").strip()
-    return SCREEN_UNITS.get(unit, (1.0, unit))
+    return SCREEN_UNITS.get(unit, (1.0, unit_label(unit)))
 
 
 def format_quantity(value, unit: str | None, digits: int = 4, signed: bool = False,
