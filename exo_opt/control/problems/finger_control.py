@@ -271,7 +271,7 @@ class FingerControl:
             for a in plant.actuated:
                 v = st["bandwidth_hz"][a]
                 so = st["second_order"][a]
-                lines.append(f"    {shown[label]:<34} {a}: {fmt(v) if np.isfinite(v) else '> ' + fmt(chirp.f1)} Hz, "
+                lines.append(f"    {shown[label]:<40} {a}: {fmt(v) if np.isfinite(v) else '> ' + fmt(chirp.f1)} Hz, "
                              f"second-order fit {so['fit_percent']:.1f} % (f_n {so['fn_hz']:.3g} Hz, "
                              f"zeta {so['zeta']:.2g})")
                 responses[f"{a}, {label}"] = st["responses"][a]
