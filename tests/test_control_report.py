@@ -7,16 +7,16 @@ import json
 
 import numpy as np
 
-from exo_opt.control.report import ClosedLoopResult, units_of
+from exo_opt.control.report import ClosedLoopResult, units_by_name
 
 
-def test_units_come_from_key_tokens_at_any_depth_and_explicit_ones_win():
-    rep = {"peak_torque_Nm": 1.0, "runs": {"a": {"rise_time_s": 0.1, "bandwidth_hz_min": 3.0,
+def test_units_come_from_key_suffixes_at_any_depth():
+    rep = {"peak_torque_Nm": 1.0, "runs": {"a": {"rise_time_s": 0.1, "peak_power_W": 3.0,
                                                   "overshoot_percent": 2.0, "phase_error_rms": 1.0}},
-           "list": [{"tension_range_N": [1, 2]}], "spectral_radius": 0.5, "s": 1}
-    u = units_of(rep, {"phase_error_rms": "% of the stride"})
-    assert u == {"peak_torque_Nm": "N·m", "rise_time_s": "s", "bandwidth_hz_min": "Hz", "overshoot_percent": "%",
-                 "tension_range_N": "N", "phase_error_rms": "% of the stride"}
+           "spectral_radius": 0.5, "s": 1}
+    u = units_by_name(rep)
+    assert u == {"peak_torque_Nm": "N·m", "runs.a.rise_time_s": "s", "runs.a.peak_power_W": "W",
+                 "runs.a.overshoot_percent": "%"}
 
 
 def test_result_json_is_written_last_with_status_units_and_files(tmp_path):

@@ -127,6 +127,7 @@ class BacklashModel(_SmoothPlayModel):
     name = "bowden_backlash"
     inputs = ["phi"]
     outputs = ["q"]
+    output_units = {"q": "rad"}
     angle_inputs = ["phi"]
     angle_outputs = ["q"]
 
@@ -208,7 +209,7 @@ class PlantFrequencyModel(MeasurementModel):
     name = "locked_output_plant"
     inputs = ["omega"]
     outputs = ["log_magnitude", "phase"]
-    output_units = {"log_magnitude": "-", "phase": "rad"}
+    output_units = {"log_magnitude": "1", "phase": "rad"}
 
     def __init__(self, plant, hold: float = 0.0):
         self.plant = plant

@@ -46,38 +46,33 @@ def write_series(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
     return Path(path)
 
 
-#: unit tokens in report keys (``peak_torque_Nm``, ``bandwidth_hz_min``, ``rise_time_s``)
-UNIT_TOKENS = {"Nm": "N·m", "N": "N", "W": "W", "hz": "Hz", "s": "s", "rad": "rad", "deg": "deg", "m": "m",
-               "mm": "mm", "percent": "%", "fraction": "share (0-1)"}
+# unit suffixes of report keys (names say units): checked in this order
+_SUFFIX_UNITS = (("_percent", "%"), ("_fraction", "share (0-1)"), ("_rad_s", "rad/s"), ("_Nm", "N·m"),
+                 ("_rad", "rad"), ("_deg", "deg"), ("_hz", "Hz"), ("_Hz", "Hz"), ("_mm", "mm"), ("_s", "s"),
+                 ("_W", "W"), ("_N", "N"), ("_m", "m"))
 
 
-def units_of(report: dict, explicit: dict | None = None) -> dict:
-    """Units map {key: unit} of a report: every key (at any depth) with a unit token after its
-    first word (:data:`UNIT_TOKENS`), then ``explicit`` entries for keys that carry none."""
-    out: dict[str, str] = {}
-
-    def walk(d):
-        if isinstance(d, dict):
-            for k, v in d.items():
-                words = str(k).split("_")
-                for w in reversed(words[1:]):
-                    if w in UNIT_TOKENS:
-                        out.setdefault(str(k), UNIT_TOKENS[w])
-                        break
-                walk(v)
-        elif isinstance(d, (list, tuple)):
-            for v in d:
-                walk(v)
-
-    walk(report)
-    out.update(explicit or {})
-    return dict(sorted(out.items()))
+def units_by_name(obj, prefix: str = "") -> dict[str, str]:
+    """``{"<path>": SI unit}`` for every key of a nested report whose name ends in a unit
+    suffix (``rms_Nm`` → N·m, ``bandwidth_hz`` → Hz, ``time_s`` → s, ``*_percent`` → %, ...);
+    the unit holds for the value and everything inside it."""
+    out = {}
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            path = f"{prefix}{k}"
+            unit = next((u for sfx, u in _SUFFIX_UNITS if str(k).endswith(sfx)), None)
+            if unit is not None:
+                out[path] = unit
+            else:
+                out.update(units_by_name(v, path + "."))
+    return out
 
 
 class ClosedLoopResult:
     """A closed-loop study: ``report`` (JSON-able dict), ``series`` (name -> columns for the
     CSV), ``figures`` (callables writing PNGs into a folder), ``lines`` for the terminal;
-    ``units``: units of report keys that carry no unit token (:func:`units_of` adds the rest)."""
+    ``units``: SI units of report entries whose key names no unit (merged with those that do,
+    :func:`units_by_name`, into the ``units`` map of the JSON)."""
 
     status = "ok"
 
@@ -87,7 +82,8 @@ class ClosedLoopResult:
         self.files: list[str] = []
 
     def to_json(self) -> dict:
-        return {"status": self.status, **self.report, "units": units_of(self.report, self.units), "files": self.files}
+        return {"status": self.status, **self.report, "files": self.files,
+                "units": {**units_by_name(self.report), **self.units}}
 
     def write(self, out_dir: str | Path) -> None:
         """Time series (CSV) and figures first, then ``result.json`` (atomic, last)."""
