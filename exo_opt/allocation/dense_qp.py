@@ -16,6 +16,10 @@ flops — which is cheaper than updating one. The source is ``exo_opt/allocation
 code); :func:`library` compiles it once per content into ``$EXO_OPT_CACHE``.
 
 :class:`DenseQP` is the generic solver (setup / solve with a warm-start active set);
+:class:`ActiveSetQP` the same method for general inequality rows ``l ≤ A x ≤ u`` (each row
+two half-spaces), with the factor of a constant Hessian kept between solves, the OSQP
+shape (values in an OSQP :class:`~exo_opt.allocation.qp.QP`'s pattern order) and a fixed
+iteration cap that is reported as a failure — the solver of the finger controller step;
 :class:`ActiveSetTensions` is the cable tension distribution of
 :class:`~exo_opt.allocation.cable.TensionDistribution` with the equality rows kept
 (``A t = τ`` exact, no null-space projection) solved by this method, and the same
@@ -27,17 +31,22 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from exo_opt.allocation.cable import TensionDistribution, TensionResult
-from exo_opt.allocation.qp import SolveStatus, named_vector
+from exo_opt.allocation.qp import QP, SolveStatus, named_vector
 from exo_opt.errors import ProblemError
 
-SOURCES = [Path(__file__).resolve().parent / "c" / "dense_qp.c", Path(__file__).resolve().parent / "c" / "tension_dqp.c"]
+C_DIR = Path(__file__).resolve().parent / "c"
+SOURCES = [C_DIR / "dense_qp.c", C_DIR / "tension_dqp.c", C_DIR / "dense_qp_ineq.c"]
+#: the general-inequality solver alone (what generated controllers compile in)
+INEQ_SOURCE = C_DIR / "dense_qp_ineq.c"
 NMAX = 16
+MMAX = 64
 
 #: C return value → SolveStatus of :meth:`DenseQP.solve`
 DQP_STATUS = {0: SolveStatus.SOLVED, 1: SolveStatus.INFEASIBLE, 2: SolveStatus.INACCURATE, 3: SolveStatus.FAILED}
@@ -79,6 +88,18 @@ def library() -> ctypes.CDLL:
     cdll.exo_tension_time_run.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_long, ctypes.c_long, _dp, _dp,
                                           _dp, _dp, _dp]
     cdll.exo_tension_time_run.restype = ctypes.c_double
+    vp = ctypes.c_void_p
+    cdll.exo_dqpg_size.restype = ctypes.c_long
+    cdll.exo_dqpg_init.argtypes = [vp, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double]
+    cdll.exo_dqpg_pattern.argtypes = [vp, ctypes.c_int, vp, vp, ctypes.c_int, vp, vp]
+    cdll.exo_dqpg_reset.argtypes = [vp]
+    cdll.exo_dqpg_reset.restype = None
+    cdll.exo_dqpg_iterations.argtypes = [vp]
+    cdll.exo_dqpg_active.argtypes = [vp]
+    cdll.exo_dqpg_active.restype = vp
+    for fn in (cdll.exo_dqpg_solve, cdll.exo_dqpg_solve_values):
+        fn.argtypes = [vp] * 8
+        fn.restype = ctypes.c_int
     return cdll
 
 
@@ -204,4 +225,133 @@ class ActiveSetTensions(TensionDistribution):
                 f"{self.hi.max():g}] N; dense dual active set in C)")
 
 
-__all__ = ["DenseQP", "ActiveSetTensions", "library", "DQP_STATUS"]
+#: C status of :class:`ActiveSetQP` → SolveStatus
+DQPG_STATUS = {0: SolveStatus.SOLVED, 1: SolveStatus.INFEASIBLE, 2: SolveStatus.FAILED, 3: SolveStatus.FAILED,
+               4: SolveStatus.INVALID_INPUT}
+#: C status of :class:`ActiveSetQP` → the OSQP status value a :class:`~exo_opt.control.program.StepProgram`
+#: reports for its QPs (solved 1, primal infeasible 3, iteration cap / failure / bad data: unsolved 11)
+DQPG_OSQP_STATUS = {0: 1, 1: 3, 2: 11, 3: 11, 4: 11}
+
+
+@dataclass(frozen=True)
+class ActiveSetSettings:
+    """Settings of :class:`ActiveSetQP`: max_iter: active-set changes per solve (a fixed cap
+    that bounds the worst-case time; reaching it is a failure, not an approximate answer);
+    tol: violation of a row accepted at the solution [units of that row]."""
+
+    max_iter: int = 50
+    tol: float = 1e-9
+
+
+@dataclass
+class ActiveSetSolution:
+    """x: primal solution; y: row multipliers (OSQP's sign: Hx + f + Aᵀy = 0, y > 0 at an
+    upper bound); status; code: the C status (0 solved, 1 infeasible, 2 iteration cap,
+    3 H not positive definite / dependent equalities, 4 invalid data); iterations: active-set
+    changes."""
+
+    x: np.ndarray
+    y: np.ndarray
+    status: SolveStatus
+    code: int
+    iterations: int
+
+
+class ActiveSetQP:
+    """Dense QP with general inequality rows, solved by the dual active-set method in C:
+
+        minimize   ½ xᵀ H x + fᵀ x
+        subject to l ≤ A x ≤ u        (n ≤ 16 variables, m ≤ 64 rows, H ≻ 0)
+
+    Goldfarb–Idnani (1983) on the 2m half-spaces a_iᵀx ≥ l_i and −a_iᵀx ≥ −u_i (a row with
+    l_i = u_i is an equality, always active; a bound beyond ±1e19 is absent): from the
+    minimizer on the rows active at the previous solve (warm start, dropped until dual
+    feasible) add the most violated half-space, stepping along z = H⁻¹n_p − H⁻¹N r and
+    dropping a row whose multiplier reaches zero; n_p dependent on the active normals with
+    no row to drop means primal infeasible. H⁻¹ (Cholesky) is computed only when H changes
+    (compared entry by entry), so a constant Hessian is factorized once. The shape is
+    OSQP's: built with fixed sizes (optionally the sparsity patterns of an OSQP
+    :class:`~exo_opt.allocation.qp.QP`, for values in its order), then :meth:`solve` /
+    :meth:`solve_values` per step; :attr:`active` is the warm start (0 inactive, 1 lower,
+    2 upper, 3 equality).
+    """
+
+    def __init__(self, n: int, m: int, settings: ActiveSetSettings | None = None, name: str = "qp"):
+        if not (1 <= n <= NMAX and 0 <= m <= MMAX):
+            raise ProblemError(f"{name}: the dense active-set QP needs 1 <= n <= {NMAX} variables and "
+                               f"0 <= m <= {MMAX} rows, got n={n}, m={m}")
+        self.n, self.m, self.name = int(n), int(m), name
+        self.settings = settings or ActiveSetSettings()
+        self._lib = library()
+        self._work = np.zeros(int(self._lib.exo_dqpg_size()) // 8 + 1)
+        self._wp = self._work.ctypes.data
+        if self._lib.exo_dqpg_init(self._wp, self.n, self.m, int(self.settings.max_iter), float(self.settings.tol)):
+            raise ProblemError(f"{name}: invalid active-set settings {self.settings}")
+        active = ctypes.cast(self._lib.exo_dqpg_active(self._wp), _ip)
+        self.active = np.ctypeslib.as_array(active, shape=(MMAX,))[:self.m]
+        self.x = np.zeros(self.n)
+        self.y = np.zeros(max(self.m, 1))
+        self._px, self._py = self.x.ctypes.data, self.y.ctypes.data
+        self.pattern = None
+
+    @classmethod
+    def like(cls, qp: QP, settings: ActiveSetSettings | None = None) -> "ActiveSetQP":
+        """The same problem as an OSQP :class:`~exo_opt.allocation.qp.QP` (sizes and patterns)."""
+        self = cls(qp.n, qp.m, settings, name=qp.name)
+        self.pattern = tuple(np.ascontiguousarray(v, dtype=np.int64) for v in (qp.P_rows, qp.P_cols, qp.A_rows,
+                                                                                 qp.A_cols))
+        Pr, Pc, Ar, Ac = self.pattern
+        if self._lib.exo_dqpg_pattern(self._wp, len(Pr), Pr.ctypes.data, Pc.ctypes.data, len(Ar), Ar.ctypes.data,
+                                      Ac.ctypes.data):
+            raise ProblemError(f"{qp.name}: sparsity pattern does not fit {qp.n} variables and {qp.m} rows")
+        return self
+
+    def _result(self, code: int) -> ActiveSetSolution:
+        return ActiveSetSolution(self.x.copy(), self.y[:self.m].copy(), DQPG_STATUS[code], code, self.iterations)
+
+    def solve(self, H, f, A, l, u) -> ActiveSetSolution:
+        """Solve with dense data: H (n×n) [1/units² of the objective], f (n), A (m×n), l, u (m)."""
+        n, m = self.n, self.m
+        H = np.ascontiguousarray(H, dtype=float).reshape(n, n)
+        f = np.ascontiguousarray(f, dtype=float).reshape(n)
+        A = np.ascontiguousarray(A, dtype=float).reshape(m, n) if m else np.zeros((1, n))
+        l = np.ascontiguousarray(np.broadcast_to(l, (m,)), dtype=float)
+        u = np.ascontiguousarray(np.broadcast_to(u, (m,)), dtype=float)
+        if np.any(l > u):
+            k = int(np.flatnonzero(l > u)[0])
+            raise ProblemError(f"{self.name}: lower bound above upper bound in row {k} ({l[k]:.6g} > {u[k]:.6g})")
+        code = self._lib.exo_dqpg_solve(self._wp, H.ctypes.data, f.ctypes.data, A.ctypes.data, l.ctypes.data,
+                                        u.ctypes.data, self._px, self._py)
+        return self._result(code)
+
+    def solve_values(self, Px, q, Ax, l, u) -> ActiveSetSolution:
+        """Solve with P (upper triangle) and A as values in the pattern order of :meth:`like`."""
+        if self.pattern is None:
+            raise ProblemError(f"{self.name}: values in pattern order need a QP built with ActiveSetQP.like")
+        Px, q, Ax, l, u = (np.ascontiguousarray(v, dtype=float).reshape(-1) for v in (Px, q, Ax, l, u))
+        for nm, v, size in (("P", Px, len(self.pattern[0])), ("q", q, self.n), ("A", Ax, len(self.pattern[2])),
+                            ("l", l, self.m), ("u", u, self.m)):
+            if v.shape != (size,):
+                raise ProblemError(f"{self.name}: {nm} has {v.size} values, expected {size}")
+        return self._result(self.raw_solve_values(Px, q, Ax, l, u))
+
+    def raw_solve_values(self, Px, q, Ax, l, u) -> int:
+        """C status of a solve with contiguous float64 arrays in pattern order (no checks,
+        no copies: the hot path of a controller step); the solution is in :attr:`x`."""
+        return self._lib.exo_dqpg_solve_values(self._wp, Px.ctypes.data, q.ctypes.data, Ax.ctypes.data,
+                                               l.ctypes.data, u.ctypes.data, self._px, self._py)
+
+    @property
+    def iterations(self) -> int:
+        return int(self._lib.exo_dqpg_iterations(self._wp))
+
+    def reset(self) -> None:
+        """Forget the warm start and the factor of H."""
+        self._lib.exo_dqpg_reset(self._wp)
+
+    def __repr__(self) -> str:
+        return f"ActiveSetQP({self.name}: n={self.n}, m={self.m}; dense dual active set in C)"
+
+
+__all__ = ["DenseQP", "ActiveSetTensions", "ActiveSetQP", "ActiveSetSettings", "ActiveSetSolution", "library",
+           "DQP_STATUS", "DQPG_STATUS", "DQPG_OSQP_STATUS", "INEQ_SOURCE"]
