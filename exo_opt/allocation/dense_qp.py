@@ -100,6 +100,8 @@ def library() -> ctypes.CDLL:
     for fn in (cdll.exo_dqpg_solve, cdll.exo_dqpg_solve_values):
         fn.argtypes = [vp] * 8
         fn.restype = ctypes.c_int
+    cdll.exo_dqpg_solve_report.argtypes = [vp] * 10
+    cdll.exo_dqpg_solve_report.restype = ctypes.c_int
     return cdll
 
 
@@ -340,6 +342,36 @@ class ActiveSetQP:
         no copies: the hot path of a controller step); the solution is in :attr:`x`."""
         return self._lib.exo_dqpg_solve_values(self._wp, Px.ctypes.data, q.ctypes.data, Ax.ctypes.data,
                                                l.ctypes.data, u.ctypes.data, self._px, self._py)
+
+    def bind_values(self, Px, q, Ax, l, u, x: np.ndarray, status: np.ndarray, k: int, n_qp: int):
+        """A zero-argument solve on fixed float64 buffers (pattern order) for a controller
+        step: the solution goes to ``x``, the OSQP status value (solved 1, primal infeasible 3,
+        otherwise unsolved 11) to ``status[k]`` and the iterations to ``status[n_qp + k]``;
+        returns the C status. The buffers must stay alive with the callable (it holds them)."""
+        for v in (Px, q, Ax, l, u, x, status):
+            if not (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.flags.c_contiguous):
+                raise ProblemError(f"{self.name}: bound QP data must be contiguous float64 arrays")
+        if x.size != self.n or not 0 <= k < n_qp or status.size < 2 * n_qp:
+            raise ProblemError(f"{self.name}: bound solution or status buffer has the wrong size")
+        fn = self._lib.exo_dqpg_solve_report
+        args = (self._wp, Px.ctypes.data, q.ctypes.data, Ax.ctypes.data, l.ctypes.data, u.ctypes.data,
+                x.ctypes.data, self._py, status.ctypes.data + 8 * k, status.ctypes.data + 8 * (n_qp + k))
+
+        def solve(_keep=(Px, q, Ax, l, u, x, status)) -> int:   # _keep: the buffers live with the callable
+            return fn(*args)
+
+        return solve
+
+    def update_values(self, Px, q, Ax, l, u, checked: bool = False) -> None:
+        """The data of the next :meth:`raw_solve` in pattern order (the interface of
+        :meth:`QP.update_values <exo_opt.allocation.qp.QP.update_values>`)."""
+        self._data = tuple(np.ascontiguousarray(v, dtype=float).reshape(-1) for v in (Px, q, Ax, l, u))
+
+    def raw_solve(self) -> tuple[np.ndarray, int, int]:
+        """(x, OSQP status value, iterations) of the data of :meth:`update_values` (the
+        interface of :meth:`QP.raw_solve <exo_opt.allocation.qp.QP.raw_solve>`)."""
+        code = self.raw_solve_values(*self._data)
+        return self.x.copy(), DQPG_OSQP_STATUS[code], self.iterations
 
     @property
     def iterations(self) -> int:

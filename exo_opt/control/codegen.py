@@ -5,7 +5,10 @@ Generated into one folder:
 * ``<name>_pre.c``, ``<name>_post.c``, ``<name>_safe.c`` — CasADi code generation
   (:func:`exo_opt.model.compiled.generate_c`) of the program's functions;
 * ``osqp/`` — OSQP's embedded code generation of each QP (workspace ``<name>_qp<k>_``,
-  matrices updatable) with the OSQP sources;
+  matrices updatable) with the OSQP sources; or, for a program with
+  ``qp_solver = "active_set"``, ``dense_qp_ineq.c`` — exo_opt's dense dual active-set solver
+  (:class:`~exo_opt.allocation.dense_qp.ActiveSetQP`), compiled into the glue, one
+  workspace per QP (warm start and the factor of a constant Hessian kept between steps);
 * ``<name>.h`` / ``<name>.c`` — the glue: sizes, default parameters and initial state, and
 
       int  <name>_step(const double* u, double* x, const double* par, double* y);
@@ -91,10 +94,16 @@ def generate(program: StepProgram, folder: str | Path, par: np.ndarray | None = 
         g = densified(f)
         sizes[key] = (g.sz_arg(), g.sz_res(), g.sz_iw(), g.sz_w())
     osqp_dir = folder / "osqp"
-    for k, qp in enumerate(program.qps):
-        qp.codegen(osqp_dir, prefix=f"{name}_qp{k}_")
+    dense = program.qp_solver == "active_set" and bool(program.qps)
     include = [folder]
-    if program.qps:
+    if dense:
+        from exo_opt.allocation.dense_qp import INEQ_SOURCE, ActiveSetSettings
+
+        (folder / INEQ_SOURCE.name).write_bytes(INEQ_SOURCE.read_bytes())
+        aset = ActiveSetSettings()
+    elif program.qps:
+        for k, qp in enumerate(program.qps):
+            qp.codegen(osqp_dir, prefix=f"{name}_qp{k}_")
         sources += sorted((osqp_dir / "src").glob("*.c"))
         sources += [osqp_dir / f"{name}_qp{k}_workspace.c" for k in range(len(program.qps))]
         include += [osqp_dir, osqp_dir / "inc" / "public", osqp_dir / "inc" / "private"]
@@ -128,9 +137,23 @@ double {name}_time_run(long n, long repeats, const double* U, const double* par)
 """)
     qp_decl, qp_code = "", ""
     if NQ:
-        qp_decl += '#include "osqp.h"\n'
-        for k in range(NQ):
-            qp_decl += f'#include "{name}_qp{k}_workspace.h"\n'
+        if dense:
+            qp_decl += f'#include "{INEQ_SOURCE.name}"\n'
+            qp_decl += f"static exo_dqpg_work {name}_dqp[{NQ}];\nstatic int {name}_dqp_ready = 0;\n"
+            qp_decl += f"static double {name}_y[{max(max(q.m for q in program.qps), 1)}];\n"
+            init = ""
+            for k, qp in enumerate(program.qps):
+                for nm, v in (("Pr", qp.P_rows), ("Pc", qp.P_cols), ("Ar", qp.A_rows), ("Ac", qp.A_cols)):
+                    vals = ", ".join(str(int(i)) for i in v) or "0"
+                    qp_decl += f"static const long {name}_{nm}{k}[{max(len(v), 1)}] = {{{vals}}};\n"
+                init += (f"  exo_dqpg_init(&{name}_dqp[{k}], {qp.n}, {qp.m}, {aset.max_iter}, {aset.tol!r});\n"
+                         f"  exo_dqpg_pattern(&{name}_dqp[{k}], {qp.nnz_P}, {name}_Pr{k}, {name}_Pc{k}, {qp.nnz_A}, "
+                         f"{name}_Ar{k}, {name}_Ac{k});\n")
+            qp_decl += f"static void {name}_dqp_init(void) {{\n{init}  {name}_dqp_ready = 1;\n}}\n"
+        else:
+            qp_decl += '#include "osqp.h"\n'
+            for k in range(NQ):
+                qp_decl += f'#include "{name}_qp{k}_workspace.h"\n'
         for k, qp in enumerate(program.qps):
             for nm, size in (("Px", qp.nnz_P), ("q", qp.n), ("Ax", qp.nnz_A), ("l", qp.m), ("u", qp.m)):
                 qp_decl += f"static double {name}_{nm}{k}[{max(size, 1)}];\n"
@@ -143,7 +166,14 @@ double {name}_time_run(long n, long repeats, const double* U, const double* par)
         qp_code += "".join(f"  {name}_res[{i}] = {o};\n" for i, o in enumerate(outs))
         qp_code += f"  {name}_pre({name}_arg, {name}_res, {name}_iw, {name}_w, 0);\n"
         qp_code += f"  for (k = 0; k < {NQ}; ++k) {{ {name}_s[k] = -1.0; {name}_s[{NQ} + k] = 0.0; }}\n"
+        if dense:
+            qp_code += f"  if (!{name}_dqp_ready) {name}_dqp_init();\n"
         for k, qp in enumerate(program.qps):
+            if dense:
+                qp_code += (f"  status = exo_dqpg_solve_report(&{name}_dqp[{k}], {name}_Px{k}, {name}_q{k}, {name}_Ax{k}, "
+                            f"{name}_l{k}, {name}_u{k}, {name}_z, {name}_y, &{name}_s[{k}], &{name}_s[{NQ + k}]);\n"
+                            f"  if (status != 1) goto post;\n")
+                continue
             sv = f"{name}_qp{k}_solver"
             qp_code += f"""  osqp_update_data_vec(&{sv}, {name}_q{k}, {name}_l{k}, {name}_u{k});
   osqp_update_data_mat(&{sv}, {name}_Px{k}, OSQP_NULL, {qp.nnz_P}, {name}_Ax{k}, OSQP_NULL, {qp.nnz_A});

@@ -81,7 +81,9 @@ class FingerControllerSpec:
     (default: first limb joints); reaction_joints/reaction_max [N]: optional QP bounds;
     zero_angles: exoskeleton angles at motor zero (default: the reference configuration);
     newton_iterations: closure iterations per step; closure_tol: residual above which the
-    step holds [m, rad]; qp: OSQP settings.
+    step holds [m, rad]; qp: OSQP settings; qp_solver: ``"auto"`` (the dense active-set
+    solver when the allocation QP is small — it always is without a large reaction-force
+    set), ``"active_set"`` or ``"osqp"``.
     """
 
     system: System
@@ -96,6 +98,7 @@ class FingerControllerSpec:
     newton_iterations: int = 3
     closure_tol: float = 1e-9
     qp: QPSettings = field(default_factory=lambda: FINGER_QP)
+    qp_solver: str = "auto"
 
     def allocation(self) -> FingerAllocation:
         return FingerAllocation(self.system, self.seas, self.limits, self.joints, self.reaction_joints,
@@ -298,7 +301,16 @@ def finger_torque_program(spec: FingerControllerSpec, name: str = "finger_ctrl")
     safe = ca.Function(f"{name}_safe", [x, p], [y_safe, x], ["x", "par"], ["y", "x_next"])
     par0 = params.vector()
     return StepProgram(name, inputs, state, params, outputs, post, safe, pre=pre, qps=[alloc.qp],
-                       par0=par0, flags=dict(FLAGS))
+                       par0=par0, flags=dict(FLAGS), qp_solver=_qp_solver(spec.qp_solver, alloc.qp))
+
+
+def _qp_solver(choice: str, qp) -> str:
+    """The program's QP solver for a spec's choice (``auto``: dense active set if it fits)."""
+    from exo_opt.allocation.dense_qp import MMAX, NMAX
+
+    if choice == "auto":
+        return "active_set" if qp.n <= NMAX and qp.m <= MMAX else "osqp"
+    return choice
 
 
 def exo_torque_program(spec: FingerControllerSpec, name: str = "exo_ctrl") -> StepProgram:

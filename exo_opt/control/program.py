@@ -10,8 +10,11 @@ gain change needs no regeneration) and y the commands plus diagnostics. All four
 float vectors described by a :class:`Layout` (named fields with units). A step is
 
     1. ``pre(u, x, par) -> (P_x, q, A_x, l, u)`` for each QP, then ``aux``   (CasADi)
-    2. the QPs, solved by OSQP as a *fallback chain*: QP k+1 runs only when QP k reports
-       primal infeasibility (e.g. hard wrench equality, then least-violating)
+    2. the QPs, solved as a *fallback chain*: QP k+1 runs only when QP k reports primal
+       infeasibility (e.g. hard wrench equality, then least-violating) — by OSQP, or, for a
+       program with ``qp_solver = "active_set"`` (small dense QPs), by the dense dual
+       active-set method (:class:`~exo_opt.allocation.dense_qp.ActiveSetQP`, exact, warm-
+       started from the previous active set); either way s reports OSQP's status values
     3. ``post(u, x, par, aux, z, s) -> (y, x_next)``                          (CasADi)
        with z the primal solution of the last QP solved and s = [OSQP status of each QP
        (−1: not run), iterations of each QP]
@@ -39,6 +42,9 @@ from exo_opt.model.compiled import fast_function
 from exo_opt.errors import ProblemError
 from exo_opt.signals.layout import Layout
 
+#: QP solvers a program may use (see :attr:`StepProgram.qp_solver`)
+QP_SOLVERS = ("osqp", "active_set")
+
 
 @dataclass
 class StepProgram:
@@ -47,7 +53,8 @@ class StepProgram:
     name: C identifier prefix; inputs/state/params/outputs: layouts; post, safe, pre:
     CasADi functions with the signatures of the module docstring; qps: set-up QPs of the
     fallback chain (all with the same number of variables); x0, par0: initial state and
-    default parameters; flags: meaning of the bits of the ``flags`` output.
+    default parameters; flags: meaning of the bits of the ``flags`` output; qp_solver:
+    ``"osqp"`` or ``"active_set"`` (dense, n ≤ 16 variables and m ≤ 64 rows per QP).
     """
 
     name: str
@@ -62,6 +69,7 @@ class StepProgram:
     x0: np.ndarray | None = None
     par0: np.ndarray | None = None
     flags: dict[int, str] = field(default_factory=dict)
+    qp_solver: str = "osqp"
 
     def __post_init__(self):
         if not self.name.isidentifier():
@@ -76,6 +84,15 @@ class StepProgram:
                 raise ProblemError(f"{self.name}: QPs of a fallback chain need the same size, got {ns}")
             if self.pre.n_out() != 5 * len(self.qps) + 1:
                 raise ProblemError(f"{self.name}: pre must return 5 arrays per QP and aux")
+        if self.qp_solver not in QP_SOLVERS:
+            raise ProblemError(f"{self.name}: unknown QP solver '{self.qp_solver}' (valid: {', '.join(QP_SOLVERS)})")
+        if self.qp_solver == "active_set":
+            from exo_opt.allocation.dense_qp import MMAX, NMAX
+
+            for q in self.qps:
+                if q.n > NMAX or q.m > MMAX:
+                    raise ProblemError(f"{self.name}: QP {q.name} has {q.n} variables and {q.m} rows; the dense "
+                                       f"active-set solver takes at most {NMAX} and {MMAX} (use qp_solver = 'osqp')")
         for f, n_in in ((self.post, 6), (self.safe, 2)):
             if f.n_in() != n_in or f.n_out() != 2:
                 raise ProblemError(f"{self.name}: {f.name()} has the wrong signature")
@@ -98,7 +115,7 @@ class StepProgram:
     def describe(self) -> dict:
         return {"name": self.name, "inputs": self.inputs.describe(), "state": self.state.describe(),
                 "params": self.params.describe(), "outputs": self.outputs.describe(),
-                "qps": [repr(q) for q in self.qps], "flags": {str(k): v for k, v in self.flags.items()}}
+                "qps": [repr(q) for q in self.qps], "qp_solver": self.qp_solver, "flags": {str(k): v for k, v in self.flags.items()}}
 
 
 def symbols(program_inputs: Layout, state: Layout, params: Layout):
@@ -111,7 +128,9 @@ class PythonStep:
 
     par: parameter vector (default: the program's); x0: initial state. The CasADi parts run
     as compiled C through :func:`exo_opt.model.compiled.fast_function` (CasADi VM if no compiler),
-    the QPs with osqp-python on fresh workspaces (same initial state as the generated C).
+    the QPs with osqp-python on fresh workspaces (same initial state as the generated C), or
+    with the dense active-set solver in C (one ctypes call per QP on the pre function's own
+    buffers) when the program says ``qp_solver = "active_set"``.
     """
 
     def __init__(self, program: StepProgram, par: np.ndarray | None = None, x0: np.ndarray | None = None):
@@ -123,12 +142,41 @@ class PythonStep:
         self._pre = fast_function(program.pre) if program.pre is not None else None
         self._post = fast_function(program.post)
         self._safe = fast_function(program.safe)
-        self.qps = [qp.fresh() for qp in program.qps]
+        self.active_set = program.qp_solver == "active_set" and bool(program.qps)
+        if self.active_set:
+            from exo_opt.allocation.dense_qp import ActiveSetQP
+
+            self.qps = [ActiveSetQP.like(qp) for qp in program.qps]
+        else:
+            self.qps = [qp.fresh() for qp in program.qps]
         self._z = np.zeros(program.n_z)
         self._aux = np.zeros(program.n_aux)
         self._status = np.zeros(program.n_status)
         self.x = self._x0.copy()
         self.last_qp_iterations = 0
+        self._bound = self._bind() if self.active_set else None
+
+    def _bind(self):
+        """Wire the active-set step's buffers once: pre reads (u, x, par) from this object's
+        buffers, each QP reads pre's outputs and writes z and the status, post reads all of
+        them in place — a step is then three to four C calls and no argument copies."""
+        if not all(hasattr(f, "bind_input") for f in (self._pre, self._post)):
+            return None                      # CasADi VM fallback: the generic path
+        self._xbuf = self.x
+        self._ubuf = np.zeros(self.program.inputs.size)
+        self._zero_u = np.zeros(self.program.inputs.size)
+        pre, post = self._pre, self._post
+        for i, b in enumerate((self._ubuf, self._xbuf, self.par)):
+            pre.bind_input(i, b)
+            post.bind_input(i, b)
+        outs = pre._out
+        n = len(self.qps)
+        solves = [qp.bind_values(*outs[5 * k:5 * k + 5], self._z, self._status, k, n)
+                  for k, qp in enumerate(self.qps)]
+        post.bind_input(3, outs[-1])
+        post.bind_input(4, self._z)
+        post.bind_input(5, self._status)
+        return solves
 
     def reset(self, x0: np.ndarray | None = None) -> None:
         """Controller state back to x0 (the QP workspaces keep their warm start)."""
@@ -137,6 +185,10 @@ class PythonStep:
     def step(self, u) -> np.ndarray:
         """One control step: measurements u -> outputs y (state updated)."""
         u = np.asarray(u, dtype=float)
+        if self._bound is not None and u.shape == self._ubuf.shape:
+            # u·0 is exactly 0 when every entry is finite and NaN otherwise (0·inf = NaN)
+            if u @ self._zero_u == 0.0:
+                return self._step_active_set(u)
         if not np.all(np.isfinite(u)):
             y, self.x = self._safe(self.x, self.par)
             return y
@@ -159,6 +211,23 @@ class PythonStep:
             aux = self._aux
         y, self.x = self._post(u, self.x, self.par, aux, z, st)
         return y
+
+    def _step_active_set(self, u: np.ndarray) -> np.ndarray:
+        """:meth:`step` with the dense active-set QPs on the bound buffers (see :meth:`_bind`)."""
+        if self.x is not self._xbuf:          # the state was replaced (reset, or set by the caller)
+            self._xbuf[:] = self.x
+            self.x = self._xbuf
+        self._ubuf[:] = u
+        self._pre.call_bound()
+        st, n = self._status, len(self._bound)
+        st[:n] = -1.0
+        st[n:] = 0.0
+        for solve in self._bound:
+            if solve() != 1:                  # fallback chain: the next QP only after infeasibility
+                break
+        y, xn = self._post.call_bound()
+        self._xbuf[:] = xn
+        return y.copy()
 
     def run(self, U: np.ndarray) -> np.ndarray:
         """Outputs for a sequence of measurements U (N × n_u), one step per row."""

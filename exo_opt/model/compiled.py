@@ -173,6 +173,34 @@ class CompiledFunction:
             out.append(buf.copy() if c == 1 else buf.reshape(c, r).T.copy())
         return tuple(out)
 
+    def bind_input(self, i: int, buf: np.ndarray) -> None:
+        """Read input i from ``buf`` (contiguous float64, column-major, kept alive here)
+        instead of an internal copy: :meth:`call_bound` then needs no argument copies."""
+        r, c = self._in_shapes[i]
+        if not (isinstance(buf, np.ndarray) and buf.dtype == np.float64 and buf.flags.c_contiguous
+                and buf.size == r * c):
+            raise ExoOptError(f"{self.name}: input {i} needs a contiguous float64 buffer of {r * c} values")
+        self._in[i] = buf
+        self._arg[i] = buf.ctypes.data
+
+    def call_bound(self) -> list[np.ndarray]:
+        """Evaluate on the input buffers as they are (see :meth:`bind_input`); returns the
+        output buffers (flat, column-major, valid until the next call)."""
+        status = self._fn(*self._args)
+        if status:
+            raise ExoOptError(f"compiled function {self.name} returned status {status}")
+        return self._out
+
+    def views(self, *inputs) -> list[np.ndarray]:
+        """Like a call, but the outputs are the function's own flat (column-major) buffers,
+        valid until the next call (the hot path of a controller step: no copies)."""
+        for buf, x in zip(self._in, inputs):
+            buf[:] = x
+        status = self._fn(*self._args)
+        if status:
+            raise ExoOptError(f"compiled function {self.name} returned status {status}")
+        return self._out
+
 
 class CasadiCallable:
     """Same interface as :class:`CompiledFunction`, evaluated by the CasADi VM (fallback)."""

@@ -326,3 +326,14 @@ int exo_dqpg_solve_values(exo_dqpg_work* w, const double* Px, const double* q, c
   for (k = 0; k < w->nnz_A; ++k) w->Ad[w->A_row[k] * n + w->A_col[k]] = Ax[k];
   return exo_dqpg_solve(w, w->Hd, q, w->Ad, l, u, x, y);
 }
+
+/* exo_dqpg_solve_values for a controller step: also writes the OSQP status value the step
+ * program expects (solved 1, primal infeasible 3, otherwise unsolved 11) into *status and
+ * the iterations into *iters (as doubles); returns the C status. */
+int exo_dqpg_solve_report(exo_dqpg_work* w, const double* Px, const double* q, const double* Ax,
+                          const double* l, const double* u, double* x, double* y, double* status, double* iters) {
+  int st = exo_dqpg_solve_values(w, Px, q, Ax, l, u, x, y);
+  *status = st == 0 ? 1.0 : (st == 1 ? 3.0 : 11.0);
+  *iters = (double)w->iters;
+  return st;
+}
