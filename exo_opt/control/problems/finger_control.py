@@ -16,7 +16,8 @@ Problem file keys (SI units, angles in rad)::
     [gains]  loop_gain, f_integral, f_derivative  (normalized design)  or  kp, kd, ki = [...]
              integral_max, f_filter
     [reactions] joints, max          # optional reaction-force bounds of the allocation QP
-    [qp] ...                         # OSQP settings
+    qp_solver = "auto"               # allocation QP: "auto" (dense active set when small) | "active_set" | "osqp"
+    [qp] ...                         # OSQP settings (qp_solver = "osqp")
     [plant]  parameters = {}, damping = [...] (exoskeleton joints), finger_damping = [...],
              motor_time_constant, angle_noise, seed, substeps,
              passive = "shipped" (exo_opt.human coefficients) | "none" (model-file springs only)
@@ -48,7 +49,7 @@ from exo_opt.control.problems import readers as C
 from exo_opt.config import check_keys, number, numbers
 
 KEYS = {"kind", "model", "controller", "name", "dt", "joints", "zero_angles", "newton_iterations",
-        "controller_parameters", "sea", "gains", "reactions", "qp", "plant", "trajectory", "variants", "seed",
+        "controller_parameters", "sea", "gains", "reactions", "qp", "qp_solver", "plant", "trajectory", "variants", "seed",
         "bandwidth"}
 BANDWIDTH_KEYS = {"amplitude", "f0", "f1", "duration", "kind", "plant_backlash"}
 PLANT_KEYS = {"parameters", "damping", "finger_damping", "motor_time_constant", "angle_noise", "seed", "substeps",
@@ -269,6 +270,13 @@ class FingerControl:
         return fig_bode
 
 
+def _qp_solver(table: dict, where: str) -> str:
+    v = table.get("qp_solver", "auto")
+    if v not in ("auto", "active_set", "osqp"):
+        raise ProblemError(f"{where}: qp_solver must be 'auto', 'active_set' or 'osqp', got {v!r}")
+    return v
+
+
 def load(path: Path, table: dict) -> FingerControl:
     where = str(path)
     check_keys(table, KEYS, where)
@@ -287,7 +295,7 @@ def load(path: Path, table: dict) -> FingerControl:
                                 number(table, "dt", where, 0.002), table.get("joints"), react.get("joints"),
                                 number(react, "max", where) if react.get("joints") else None,
                                 None if zero == "rest" else zero, int(table.get("newton_iterations", 3)),
-                                qp=C.qp_settings(table, where, FINGER_QP))
+                                qp=C.qp_settings(table, where, FINGER_QP), qp_solver=_qp_solver(table, where))
     if spec.dt <= 0:
         raise ProblemError(f"{where}: dt must be > 0")
     traj = table.get("trajectory", {})
