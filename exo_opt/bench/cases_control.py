@@ -132,6 +132,8 @@ def cases(quick: bool) -> list[BenchCase]:
     state: dict = {}
 
     def finger_python():
+        from dataclasses import replace
+
         from exo_opt.control.program import PythonStep
 
         prob, plant, prog, U = _finger_setup(n_steps)
@@ -144,6 +146,8 @@ def cases(quick: bool) -> list[BenchCase]:
             _, ts = base.step(u)
             if k > 2:
                 diffs.append(np.max(np.abs(ts - Y[k, sl])))
+        po = PythonStep(replace(prog, qp_solver="osqp"))
+        Yo = po.run(U)
 
         def run_exo():
             ps.reset()
@@ -154,18 +158,40 @@ def cases(quick: bool) -> list[BenchCase]:
             for u in U:
                 base.step(u)
 
+        def run_osqp():
+            po.reset()
+            po.run(U)
+
         info = {"steps": len(U), "max_diff": f"{max(diffs):.1e} N m (SEA torques, after the first 3 steps)",
-                "mean QP iterations": f"{np.mean(Y[:, prog.outputs.slice('qp_iter')]):.1f}"}
+                "QP solver": f"{prog.qp_solver} (n={prog.qps[0].n}, m={prog.qps[0].m})",
+                "mean / max active-set changes per step": f"{np.mean(Y[:, prog.outputs.slice('qp_iter')]):.2f} / "
+                                                          f"{np.max(Y[:, prog.outputs.slice('qp_iter')]):.0f}",
+                "previous step (OSQP allocation), µs per step": f"{1e6 * _once(run_osqp) / len(U):.1f}, max "
+                f"|τ_s - τ_s(active set)| {np.max(np.abs(Yo[:, sl] - Y[:, sl])):.1e} N m"}
+        info.update(_finger_qp_competitors(ps, prog, U, quick))
         return run_exo, run_base, info
 
     def finger_c():
+        from dataclasses import replace
+
         from exo_opt.control.codegen import CStep, cached_build
 
         prob, plant, prog, U = _finger_setup(n_steps)
         cs = CStep(cached_build(prog))
         base = _FingerBaseline(prob, prog)
+        Y = cs.run(U)
+        sl = prog.outputs.slice("tau_sea")
+        diffs = []
+        for k, u in enumerate(U):
+            _, ts = base.step(u)
+            if k > 2:
+                diffs.append(np.max(np.abs(ts - Y[k, sl])))
+        co = CStep(cached_build(replace(prog, qp_solver="osqp")))
         info = {"steps": len(U), "timing": "loop inside the generated C, one ctypes call per pass",
-                "c_loop_us (clock_gettime in C)": f"{1e6 * cs.time_per_step(U, 10):.2f}"}
+                "max_diff": f"{max(diffs):.1e} N m (SEA torques, after the first 3 steps)",
+                "QP solver": f"{prog.qp_solver} (dense dual active set compiled into the step)",
+                "c_loop_us (clock_gettime in C)": f"{1e6 * cs.time_per_step(U, 10):.2f}",
+                "previous generated step (OSQP embedded), c_loop_us": f"{1e6 * co.time_per_step(U, 10):.2f}"}
 
         def run_base():
             base.reset()
@@ -261,6 +287,90 @@ def cases(quick: bool) -> list[BenchCase]:
                   "RNEA statics", torque_map, repeats=1, goal=Goal(max_s=2.0) if not quick else None,
                   target="101×101 grid ≤ 2 s" + (" (quick: 41×41, not judged)" if quick else "")),
     ]
+
+
+def _finger_qp_competitors(ps, prog, U, quick: bool) -> dict:
+    """The finger allocation QP alone along the run (the data each step hands its QP):
+    exo_opt's active-set solver (one ctypes call per QP) against every installed dense QP
+    solver (the cable competitors' configuration: warm-started where possible)."""
+    import warnings
+
+    from exo_opt.allocation.dense_qp import ActiveSetQP
+
+    qp0 = prog.qps[0]
+    data = []
+    ps.reset()
+    for u in U:                      # the QP data of every step along the same run
+        outs = ps._pre.views(u, ps.x, ps.par) if hasattr(ps._pre, "views") else ps._pre(u, ps.x, ps.par)
+        data.append(tuple(np.array(v, dtype=float) for v in outs[:5]))
+        ps.step(u)
+    n, m = qp0.n, qp0.m
+    H = [np.zeros((n, n)) for _ in data]
+    A = [np.zeros((m, n)) for _ in data]
+    for k, (Px, q, Ax, l, u) in enumerate(data):
+        H[k][qp0.P_rows, qp0.P_cols] = Px
+        H[k][qp0.P_cols, qp0.P_rows] = Px
+        A[k][qp0.A_rows, qp0.A_cols] = Ax
+    aqp = ActiveSetQP.like(qp0)
+
+    def exo():
+        aqp.reset()
+        return np.array([(aqp.raw_solve_values(*d), aqp.x.copy())[1] for d in data])
+
+    runners = {"exo_opt active set": exo}
+    try:
+        import daqp
+
+        def run_daqp():
+            x, out = np.zeros(n), []
+            for k, (Px, q, Ax, l, u) in enumerate(data):
+                x = daqp.solve(H[k], q, A[k], u, l, primal_start=x)[0]
+                out.append(x)
+            return np.array(out)
+        runners["DAQP"] = run_daqp
+    except ImportError:
+        pass
+    try:
+        import quadprog
+
+        def run_quadprog():
+            out = []
+            for k, (Px, q, Ax, l, u) in enumerate(data):
+                out.append(quadprog.solve_qp(H[k], -q, np.hstack([A[k].T, -A[k].T]), np.concatenate([l, -u]))[0])
+            return np.array(out)
+        runners["quadprog"] = run_quadprog
+    except ImportError:
+        pass
+    try:
+        import proxsuite
+
+        def run_proxsuite():
+            qp = proxsuite.proxqp.dense.QP(n, 0, m)
+            qp.settings.eps_abs = 1e-9
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            qp.init(H[0], data[0][1], None, None, A[0], data[0][3], data[0][4])
+            out = []
+            for k, (Px, q, Ax, l, u) in enumerate(data):
+                qp.update(H=H[k], g=q, C=A[k], l=l, u=u)
+                qp.solve()
+                out.append(qp.results.x.copy())
+            return np.array(out)
+        runners["proxsuite"] = run_proxsuite
+    except ImportError:
+        pass
+    from exo_opt.bench.competitors import rank
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ranked = rank(runners, repeats=3 if quick else 7)
+    X = dict((name, res) for name, _, res in ranked)["exo_opt active set"]
+    rows = {name: f"{1e6 * t / len(data):.2f} | {np.max(np.abs(res - X)):.1e}" for name, t, res in ranked}
+    others = [(name, t) for name, t, _ in ranked if name != "exo_opt active set"]
+    t_exo = [t for name, t, _ in ranked if name == "exo_opt active set"][0]
+    out = {"allocation QP alone [µs per QP | max |τ_f - τ_f(exo_opt)| N m]": rows}
+    if others:
+        out["allocation QP alone: fastest competitor, ratio"] = f"{others[0][0]}, {others[0][1] / t_exo:.2f}x"
+    return out
 
 
 def _once(fn) -> float:
