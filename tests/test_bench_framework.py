@@ -58,3 +58,34 @@ def test_unknown_case_name_is_a_one_line_error(capsys):
     code = main(["bench", "--only", "no_such_case_*", "--no-progress"])
     err = capsys.readouterr().err
     assert code != 0 and "no bench case matches" in err and "Traceback" not in err
+
+
+def test_warmup_off_times_each_side_exactly_repeats_times_and_wall_time_is_reported():
+    calls = {"exo": 0, "base": 0}
+
+    def setup():
+        def exo():
+            calls["exo"] += 1
+
+        def base():
+            calls["base"] += 1
+        return exo, base, {}
+
+    r = run_case(BenchCase("toy3", "-", setup, repeats=2, warmup=False))
+    assert calls == {"exo": 2, "base": 2}
+    assert r["wall_s"] >= 0.0
+    calls.update(exo=0, base=0)
+    run_case(BenchCase("toy4", "-", setup, repeats=2))
+    assert calls == {"exo": 3, "base": 3}                 # one untimed warm-up each
+
+
+def test_quick_mode_judges_every_target_or_says_it_does_not():
+    """Every case with a target in a full run is judged in quick mode too, or its target
+    says that the quick sample does not judge it (never skipped silently)."""
+    from exo_opt.bench import discover
+
+    full, quick = discover(quick=False), discover(quick=True)
+    assert len(full) == len(quick)
+    for f, q in zip(full, quick):
+        if f.goal is not None and q.goal is None:
+            assert "not judged in quick mode" in q.target, q.name

@@ -86,7 +86,9 @@ class BenchCase:
     name: stable case name (JSON contract); baseline: what the baseline is (the strongest
     competitor measured); setup: builds the two callables; repeats: timed calls of each;
     target: the performance target in words (default: the goal's text); goal: the target
-    as numbers (:class:`Goal`), from which ``met`` is computed.
+    as numbers (:class:`Goal`), from which ``met`` is computed (None: not judged — e.g. a
+    quick-mode sample too small for the target, said so in ``target``); warmup: one untimed
+    call of each side first (off for cases that run for seconds and compile in setup).
     """
 
     name: str
@@ -97,6 +99,7 @@ class BenchCase:
     unit_scale: float = 1.0  # time per unit of work: divide a call's time by this
     tags: list[str] = field(default_factory=list)
     goal: Goal | None = None
+    warmup: bool = True
 
 
 def discover(quick: bool = False) -> list[BenchCase]:
@@ -120,8 +123,9 @@ def machine_load() -> dict:
     return {"cores": os.cpu_count(), "load_average": la}
 
 
-def _median_time(fn: Callable[[], object], repeats: int) -> float:
-    fn()  # warm-up (compilation, caches)
+def _median_time(fn: Callable[[], object], repeats: int, warmup: bool = True) -> float:
+    if warmup:
+        fn()  # warm-up (compilation, caches)
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -130,11 +134,13 @@ def _median_time(fn: Callable[[], object], repeats: int) -> float:
     return statistics.median(ts)
 
 
-def _median_times(fa: Callable[[], object], fb: Callable[[], object], repeats: int) -> tuple[float, float]:
+def _median_times(fa: Callable[[], object], fb: Callable[[], object], repeats: int,
+                  warmup: bool = True) -> tuple[float, float]:
     """Medians [s] of ``fa`` and ``fb`` timed alternately (a, b, a, b, ...), so that both see
     the same machine load when it changes during the run (shared machines)."""
-    fa()
-    fb()  # warm-up
+    if warmup:
+        fa()
+        fb()
     ta, tb = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -149,11 +155,12 @@ def _median_times(fa: Callable[[], object], fb: Callable[[], object], repeats: i
 
 def run_case(case: BenchCase) -> dict:
     load = machine_load()["load_average"]
+    t0 = time.perf_counter()
     run_exo, run_base, info = case.setup()
     if run_base is None:
-        t_exo, t_base = _median_time(run_exo, case.repeats) / case.unit_scale, None
+        t_exo, t_base = _median_time(run_exo, case.repeats, case.warmup) / case.unit_scale, None
     else:
-        t_exo, t_base = (t / case.unit_scale for t in _median_times(run_exo, run_base, case.repeats))
+        t_exo, t_base = (t / case.unit_scale for t in _median_times(run_exo, run_base, case.repeats, case.warmup))
     ratio = (t_base / t_exo) if (t_base is not None and t_exo > 0) else None
     met, why = (None, []) if case.goal is None else case.goal.evaluate(t_exo, ratio, info)
     return {
@@ -167,5 +174,6 @@ def run_case(case: BenchCase) -> dict:
         "short_by": why,
         "max_diff": info.pop("max_diff", None),
         "load_average_at_start": load,
+        "wall_s": round(time.perf_counter() - t0, 2),
         "info": info,
     }

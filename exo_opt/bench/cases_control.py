@@ -284,8 +284,9 @@ def cases(quick: bool) -> list[BenchCase]:
         BenchCase("cable_tension_qp_c", "fastest of DAQP, proxsuite, quadprog, OSQP, SLSQP from Python",
                   cable_c, repeats=5, unit_scale=n_steps, goal=Goal(max_s=2e-6)),
         BenchCase("finger_torque_map", "per point: scipy fsolve closure + numpy Jacobian/limits + Pinocchio "
-                  "RNEA statics", torque_map, repeats=1, goal=Goal(max_s=2.0) if not quick else None,
-                  target="101×101 grid ≤ 2 s" + (" (quick: 41×41, not judged)" if quick else "")),
+                  "RNEA statics", torque_map, repeats=1, goal=Goal(max_s=2.0 * n_map ** 2 / 101 ** 2),
+                  target="101×101 grid ≤ 2 s" + (f" (quick: {n_map}×{n_map} at the same rate per point, "
+                                                  f"≤ {2.0 * n_map ** 2 / 101 ** 2:.2f} s)" if quick else "")),
     ]
 
 
@@ -312,10 +313,16 @@ def _finger_qp_competitors(ps, prog, U, quick: bool) -> dict:
         H[k][qp0.P_cols, qp0.P_rows] = Px
         A[k][qp0.A_rows, qp0.A_cols] = Ax
     aqp = ActiveSetQP.like(qp0)
+    x_buf, st_buf = np.zeros(n), np.zeros(2)
+    solves = [aqp.bind_values(*d, x_buf, st_buf, 0, 1) for d in data]   # the step's hot path
 
     def exo():
         aqp.reset()
-        return np.array([(aqp.raw_solve_values(*d), aqp.x.copy())[1] for d in data])
+        out = np.empty((len(data), n))
+        for k, solve in enumerate(solves):
+            solve()
+            out[k] = x_buf
+        return out
 
     runners = {"exo_opt active set": exo}
     try:

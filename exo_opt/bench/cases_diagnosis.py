@@ -111,7 +111,7 @@ def _case_false_positives(quick: bool):
 
     plant = _plant()
     sim = Simulator(plant.model)
-    n = 10 if quick else 100
+    n = QUICK_FALSE_POSITIVE if quick else 100
     # the bench protocol at 20, 30 and 40 s (chirp up to 3.2 Hz), seeds 1000..
     recs = [hidden_case(sim, [], duration=(20.0, 30.0, 40.0)[k % 3], seed=1000 + k).recording for k in range(n)]
     info = {"recordings": n, "durations_s": [20.0, 30.0, 40.0]}
@@ -119,7 +119,7 @@ def _case_false_positives(quick: bool):
     def run_exo():
         named = [diagnose(plant, r, settings=DiagnosisSettings()).effect_names for r in recs]
         # the evidence tests alone: the search is not allowed to stop at the noise floor
-        forced = [diagnose(plant, r, settings=DiagnosisSettings(floor_ratio=0.0)).effect_names for r in recs[:n // 4]]
+        forced = [diagnose(plant, r, settings=DiagnosisSettings(floor_ratio=0.0)).effect_names for r in recs[:max(1, n // 4)]]
         info["false_positive_rate_forced_search"] = f"{sum(bool(x) for x in forced)}/{len(forced)}"
         info["named_forced_search"] = sorted({e for x in forced for e in x})
         from scipy.stats import beta
@@ -146,7 +146,7 @@ def _case_mixed(quick: bool):
     from exo_opt.actuators.simulation import Simulator
 
     plant = _plant()
-    n = 4 if quick else 16
+    n = QUICK_MIXED if quick else 16
     cases = mixed_cases(Simulator(plant.model), VOCABULARY, n, seed=2026, duration=40.0)
     info = {"cases": n}
 
@@ -191,7 +191,7 @@ def _case_cable_arm(quick: bool):
 
     problem = load_problem(bundled("problems/cable_arm_diagnosis.toml"),
                            allowed=["diagnosis"])
-    seeds = [11, 12] if quick else [11, 12, 13, 14, 15]
+    seeds = [11] if quick else [11, 12, 13, 14, 15]
     drift = fx.create("joint_center_drift", d_x=0.006, d_y=0.002, d_z=-0.008)
     cases = [cable_arm_case(problem.plant, [drift], seed=s) for s in seeds]
     cases += [cable_arm_case(problem.plant, [], seed=100 + s) for s in seeds]
@@ -229,21 +229,35 @@ def _fraction(text: str) -> float:
     return int(k) / int(n)
 
 
+#: quick-mode sample sizes of the accuracy cases (too small to judge their targets)
+QUICK_FALSE_POSITIVE = 3
+QUICK_MIXED = 2
+
+
 def cases(quick: bool) -> list[BenchCase]:
+    # quick mode: each diagnosis runs once (no untimed warm-up: the models compile in set-up);
+    # the rate targets need their full samples and are not judged on the quick ones
+    fp_goal = Goal(check=lambda i: i["false_positive_rate"] <= 0.05, check_text="false-positive rate ≤ 5 %")
+    mixed_goal = Goal(check=lambda i: _fraction(i["exact_set"]) >= 15 / 16,
+                      check_text="exact set or honest ambiguity in ≥ 15/16 of the cases")
+    not_judged = " — not judged in quick mode ({} recordings)"
     return [
         BenchCase("diagnosis_20k_recording", "exhaustive singles+pairs, scipy least_squares (exact model)",
                   _case_20k, repeats=1, target="≤ 30 s for a 20 k-sample recording, per stage reported",
-                  goal=Goal(max_s=30.0)),
+                  goal=Goal(max_s=30.0), warmup=not quick),
         BenchCase("diagnosis_false_positive_rate", "Ljung-Box whiteness detector on the nominal residual",
-                  lambda: _case_false_positives(quick), repeats=1, target="false-positive rate ≤ 5 %",
-                  goal=Goal(check=lambda i: i["false_positive_rate"] <= 0.05, check_text="false-positive rate ≤ 5 %")),
+                  lambda: _case_false_positives(quick), repeats=1,
+                  target="false-positive rate ≤ 5 % over 100 clean recordings"
+                         + (not_judged.format(QUICK_FALSE_POSITIVE) if quick else ""),
+                  goal=None if quick else fp_goal, warmup=not quick),
         BenchCase("diagnosis_mixed_cases", "none (accuracy case)", lambda: _case_mixed(quick), repeats=1,
                   target="exact effect set, or an honest ambiguity with it among the alternatives, in ≥ 15 of 16 "
-                         "mixed cases (ambiguous answers counted and reported)",
-                  goal=Goal(check=lambda i: _fraction(i["exact_set"]) >= 15 / 16,
-                            check_text="exact set or honest ambiguity in ≥ 15/16 of the cases")),
+                         "mixed cases (ambiguous answers counted and reported)"
+                         + (not_judged.format(QUICK_MIXED) if quick else ""),
+                  goal=None if quick else mixed_goal, warmup=not quick),
         BenchCase("diagnosis_cable_arm", "nominal identification alone (same engine)", lambda: _case_cable_arm(quick),
-                  repeats=1, target="drift named on every drifting recording, nothing on clean ones",
+                  repeats=1, target="drift named on every drifting recording, nothing on clean ones"
+                                    + (" (quick: 1 drifting + 1 clean recording)" if quick else ""),
                   goal=Goal(check=lambda i: _fraction(i["exact_set"]) == 1.0,
-                            check_text="the exact set on every recording")),
+                            check_text="the exact set on every recording"), warmup=not quick),
     ]

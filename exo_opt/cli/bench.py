@@ -55,7 +55,8 @@ def run(args) -> int:
         if r["max_diff"] is not None:
             print(f"{'':<{w}}    max difference to the baseline's solution: {r['max_diff']}")
         if r["load_average_at_start"]:
-            print(f"{'':<{w}}    load average at start: {r['load_average_at_start'][0]}")
+            print(f"{'':<{w}}    load average at start: {r['load_average_at_start'][0]}; case wall time "
+                  f"{r['wall_s']:.1f} s (set-up and every timed run)")
         for k, v in r["info"].items():
             print(f"{'':<{w}}    {k}: {v}")
     line = summary(results)
