@@ -127,8 +127,8 @@ def _cable_competitors(dist, As, taus, T, quick: bool, state: dict):
 
 
 def cases(quick: bool) -> list[BenchCase]:
-    n_steps = 300 if quick else 1000
-    n_map = 41 if quick else 101
+    n_steps = 100 if quick else 1000
+    n_map = 21 if quick else 101
     state: dict = {}
 
     def finger_python():
@@ -277,14 +277,15 @@ def cases(quick: bool) -> list[BenchCase]:
                   "scipy fsolve closure + numpy IFT Jacobian + DAQP allocation + numpy SBL^-1, per step",
                   finger_python, repeats=3, unit_scale=n_steps, goal=Goal(max_s=20e-6)),
         BenchCase("finger_control_step_c", "same numpy/scipy/DAQP step as finger_control_step_python",
-                  finger_c, repeats=5, unit_scale=n_steps, goal=Goal(max_s=3e-6)),
+                  finger_c, repeats=3 if quick else 5, unit_scale=n_steps, goal=Goal(max_s=3e-6)),
         BenchCase("cable_tension_qp_python", "fastest of DAQP, proxsuite, quadprog, OSQP, SLSQP (direct form, "
                   "warm-started) from Python", cable_python, repeats=3 if quick else 7, unit_scale=n_steps,
                   goal=Goal(min_ratio=1.5)),
         BenchCase("cable_tension_qp_c", "fastest of DAQP, proxsuite, quadprog, OSQP, SLSQP from Python",
-                  cable_c, repeats=5, unit_scale=n_steps, goal=Goal(max_s=2e-6)),
+                  cable_c, repeats=3 if quick else 5, unit_scale=n_steps, goal=Goal(max_s=2e-6)),
         BenchCase("finger_torque_map", "per point: scipy fsolve closure + numpy Jacobian/limits + Pinocchio "
                   "RNEA statics", torque_map, repeats=1, goal=Goal(max_s=2.0 * n_map ** 2 / 101 ** 2),
+                  warmup=False,  # set-up has run both maps once already
                   target="101×101 grid ≤ 2 s" + (f" (quick: {n_map}×{n_map} at the same rate per point, "
                                                   f"≤ {2.0 * n_map ** 2 / 101 ** 2:.2f} s)" if quick else "")),
     ]

@@ -80,8 +80,10 @@ def cases(quick: bool) -> list[BenchCase]:
         BenchCase("design_finger_link_solve", "-", _solve_case("finger_link_design.toml"), repeats=3, goal=Goal(max_s=2.0)),
         BenchCase("design_exofing_link_solve", "-", _solve_case("exofing_link_design.toml"), repeats=3, goal=Goal(max_s=2.0)),
         BenchCase("design_exofing_sensitivities", "central re-solves, 2 warm-started NLP solves per requirement",
-                  _sensitivity_case, repeats=1, target="sensitivities without re-solving"),
+                  _sensitivity_case, repeats=1, target="sensitivities without re-solving",
+                  warmup=False),   # set-up has computed both once already
         BenchCase("design_hip_sweep_1000", "numpy grid search over K, same model and constraints, 0.1 % K spacing",
-                  setup_sweep, repeats=1, target="1000 variants faster than the grid search, shared executor",
-                  goal=Goal(min_ratio=1.0)),
+                  setup_sweep, repeats=1, target="1000 variants faster than the grid search, shared executor"
+                  + (f" (quick: {n_a * n_b} variants)" if quick else ""),
+                  goal=Goal(min_ratio=1.0), warmup=False),   # set-up has run both once already
     ]

@@ -113,8 +113,9 @@ def _case_false_positives(quick: bool):
     sim = Simulator(plant.model)
     n = QUICK_FALSE_POSITIVE if quick else 100
     # the bench protocol at 20, 30 and 40 s (chirp up to 3.2 Hz), seeds 1000..
-    recs = [hidden_case(sim, [], duration=(20.0, 30.0, 40.0)[k % 3], seed=1000 + k).recording for k in range(n)]
-    info = {"recordings": n, "durations_s": [20.0, 30.0, 40.0]}
+    durations = (20.0,) if quick else (20.0, 30.0, 40.0)
+    recs = [hidden_case(sim, [], duration=durations[k % len(durations)], seed=1000 + k).recording for k in range(n)]
+    info = {"recordings": n, "durations_s": list(durations)}
 
     def run_exo():
         named = [diagnose(plant, r, settings=DiagnosisSettings()).effect_names for r in recs]
@@ -147,8 +148,8 @@ def _case_mixed(quick: bool):
 
     plant = _plant()
     n = QUICK_MIXED if quick else 16
-    cases = mixed_cases(Simulator(plant.model), VOCABULARY, n, seed=2026, duration=40.0)
-    info = {"cases": n}
+    cases = mixed_cases(Simulator(plant.model), VOCABULARY, n, seed=2026, duration=20.0 if quick else 40.0)
+    info = {"cases": n, "duration_s": 20.0 if quick else 40.0}
 
     def run_exo():
         from exo_opt.signals.excitation import Sampled
@@ -231,7 +232,7 @@ def _fraction(text: str) -> float:
 
 #: quick-mode sample sizes of the accuracy cases (too small to judge their targets)
 QUICK_FALSE_POSITIVE = 3
-QUICK_MIXED = 2
+QUICK_MIXED = 1
 
 
 def cases(quick: bool) -> list[BenchCase]:
@@ -240,7 +241,7 @@ def cases(quick: bool) -> list[BenchCase]:
     fp_goal = Goal(check=lambda i: i["false_positive_rate"] <= 0.05, check_text="false-positive rate ≤ 5 %")
     mixed_goal = Goal(check=lambda i: _fraction(i["exact_set"]) >= 15 / 16,
                       check_text="exact set or honest ambiguity in ≥ 15/16 of the cases")
-    not_judged = " — not judged in quick mode ({} recordings)"
+    not_judged = " — not judged in quick mode ({} recordings of 20 s)"
     return [
         BenchCase("diagnosis_20k_recording", "exhaustive singles+pairs, scipy least_squares (exact model)",
                   _case_20k, repeats=1, target="≤ 30 s for a 20 k-sample recording, per stage reported",
