@@ -132,5 +132,6 @@ def cases(quick: bool) -> list[BenchCase]:
                   "from the same start", _backlash_case, repeats=1 if quick else 3,
                   goal=Goal(max_s=1.0, min_ratio=2.0)),
         BenchCase("sea_testbed_simulation_40s", "naive per-sample Python loop",
-                  _simulation_case, repeats=1 if quick else 3, goal=Goal(max_s=1.0)),
+                  _simulation_case, repeats=1 if quick else 3, goal=Goal(max_s=1.0),
+                  warmup=False),   # set-up has run both once already
     ]

@@ -195,7 +195,8 @@ def _case_cable_arm(quick: bool):
     seeds = [11] if quick else [11, 12, 13, 14, 15]
     drift = fx.create("joint_center_drift", d_x=0.006, d_y=0.002, d_z=-0.008)
     cases = [cable_arm_case(problem.plant, [drift], seed=s) for s in seeds]
-    cases += [cable_arm_case(problem.plant, [], seed=100 + s) for s in seeds]
+    if not quick:                    # quick: the drifting recording only (clean ones not judged)
+        cases += [cable_arm_case(problem.plant, [], seed=100 + s) for s in seeds]
     info = {"recordings": len(cases), "samples": len(cases[0].recording), "drift_mm": [6.0, 2.0, -8.0]}
 
     def run_exo():
@@ -258,7 +259,8 @@ def cases(quick: bool) -> list[BenchCase]:
                   goal=None if quick else mixed_goal, warmup=not quick),
         BenchCase("diagnosis_cable_arm", "nominal identification alone (same engine)", lambda: _case_cable_arm(quick),
                   repeats=1, target="drift named on every drifting recording, nothing on clean ones"
-                                    + (" (quick: 1 drifting + 1 clean recording)" if quick else ""),
+                                    + (" (quick: 1 drifting recording; nothing-on-clean not judged in quick mode)"
+                                       if quick else ""),
                   goal=Goal(check=lambda i: _fraction(i["exact_set"]) == 1.0,
                             check_text="the exact set on every recording"), warmup=not quick),
     ]

@@ -96,10 +96,11 @@ def _cable_arm(data: Path):
 
 def cases(quick: bool) -> list[BenchCase]:
     out = [BenchCase("experiment_finger_samples_50", "greedy D-optimal selection (FIGAROH-style), same information",
-                     _finger(), repeats=1 if quick else 3, goal=Goal(max_s=10.0))]
+                     _finger(), repeats=1 if quick else 3, goal=Goal(max_s=10.0),
+                     warmup=False)]   # set-up has run both designs once already
     data = development_recording("cable_arm/arm_dev.csv") or bundled("recordings/cable_arm_bench.csv")
     if data.exists():
         out.append(BenchCase("experiment_cable_arm_trajectory_60s",
                              "greedy D-optimal selection of 300 recorded samples (FIGAROH-style)",
-                             _cable_arm(data), repeats=1, goal=Goal(max_s=60.0)))
+                             _cable_arm(data), repeats=1, goal=Goal(max_s=60.0), warmup=False))
     return out

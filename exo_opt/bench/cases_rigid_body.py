@@ -83,4 +83,5 @@ def cases(quick: bool) -> list[BenchCase]:
     if data is None:
         return []
     return [BenchCase("diagnosis_rigid_body_tiago", "per-joint numpy least squares of friction + offset (FIGAROH)",
-                      _case_tiago(data), repeats=1, goal=Goal(max_s=20.0))]
+                      _case_tiago(data), repeats=1, goal=Goal(max_s=20.0),
+                      warmup=False)]   # set-up has run both once already
