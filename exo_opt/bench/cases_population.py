@@ -1,12 +1,12 @@
 """Population-design benchmarks (exo_opt.design.population).
 
 - ``population_verify_1000``: the verification sweep of the robust ExoFing design on 1000
-  fresh wearers (100 with ``--quick``) through the shared executor on 2 local worker
+  fresh wearers (40 with ``--quick``) through the shared executor on 2 local worker
   processes, against the same sweep on 1 worker (in-process), same wearers and starts; the
   ratio is the speed-up from the second worker (process start-up and each worker's block
   build included).
 - ``population_robust_solve_200``: build and solve the chance-constrained robust NLP over
-  200 random wearers (20 with ``--quick``), per-wearer blocks mapped over the wearers;
+  200 random wearers (10 with ``--quick``, timed once), per-wearer blocks mapped over the wearers;
   target ≤ 5 min. No baseline: the number is the point.
 """
 
@@ -65,10 +65,10 @@ def solve_setup(n: int):
 
 
 def cases(quick: bool) -> list[BenchCase]:
-    nv, ns = (100, 20) if quick else (1000, 200)
+    nv, ns = (40, 10) if quick else (1000, 200)
     return [
         BenchCase(f"population_verify_{1000 if not quick else nv}", "the same sweep on 1 worker (in-process)",
                   verify_setup(nv), repeats=1, target="scales with workers (2 vs 1)"),
         BenchCase(f"population_robust_solve_{200 if not quick else ns}", "-", solve_setup(ns), repeats=1,
-                  target="≤ 5 min for 200 scenarios"),
+                  target="≤ 5 min for 200 scenarios", warmup=not quick),
     ]
