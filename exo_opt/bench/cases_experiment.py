@@ -81,15 +81,21 @@ def _cable_arm(data: Path):
         return fm, pool, selection.greedy(pool.M, fm.prior, n, "d", pool.ok)
 
     def setup():
-        fm, traj = design()
-        _, pool, g = greedy()
-        I_t = fm.information(fm.pool(traj.U), np.full(len(traj.t), n / len(traj.t)))
-        I_g = fm.prior + pool.M[g.rows].sum(axis=0)
-        hw = lambda I: " ".join(f"{Z95 * fm.standard_errors(I)[f'l0.cable{i}'] * 1e3:.2f}" for i in (5, 6))  # noqa: E731
-        info = {"IPOPT iterations / status": f"{traj.iterations} / {traj.status}",
-                "predicted elbow l0 95% half-width trajectory [mm]": hw(I_t),
-                "predicted elbow l0 95% half-width greedy selection [mm]": hw(I_g)}
-        return design, greedy, info
+        info, box = {}, {}
+        hw = lambda fm, I: " ".join(f"{Z95 * fm.standard_errors(I)[f'l0.cable{i}'] * 1e3:.2f}"  # noqa: E731
+                                    for i in (5, 6))
+
+        def run_design():            # the facts come from the timed calls (each design runs once)
+            fm, traj = box["design"] = design()
+            I_t = fm.information(fm.pool(traj.U), np.full(len(traj.t), n / len(traj.t)))
+            info["IPOPT iterations / status"] = f"{traj.iterations} / {traj.status}"
+            info["predicted elbow l0 95% half-width trajectory [mm]"] = hw(fm, I_t)
+
+        def run_greedy():
+            fm, pool, g = greedy()
+            info["predicted elbow l0 95% half-width greedy selection [mm]"] = hw(fm, fm.prior + pool.M[g.rows].sum(0))
+
+        return run_design, run_greedy, info
 
     return setup
 
@@ -102,5 +108,6 @@ def cases(quick: bool) -> list[BenchCase]:
     if data.exists():
         out.append(BenchCase("experiment_cable_arm_trajectory_60s",
                              "greedy D-optimal selection of 300 recorded samples (FIGAROH-style)",
-                             _cable_arm(data), repeats=1, goal=Goal(max_s=60.0), warmup=False))
+                             _cable_arm(data), repeats=1, goal=Goal(max_s=60.0),
+                             warmup=not quick))   # quick: each design runs once (facts from the timed calls)
     return out

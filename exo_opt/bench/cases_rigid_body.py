@@ -64,16 +64,21 @@ def _case_tiago(data: Path):
             c, _ = problem.condition(r, model)
             box["ls"] = _least_squares_baseline(problem, c)
 
-        info = {}
-        run_exo()
-        run_base()
-        j = box["d"].to_json()
-        info.update({"samples": len(crec), "joints": len(problem.joints),
+        info = {"samples": len(crec), "joints": len(problem.joints)}
+
+        def facts():                 # from the timed calls (each side runs once)
+            j = box["d"].to_json()
+            info.update({
                 "rms_ratio_doctor": {k: round(j["rms_after"][k] / j["rms_before"][k], 3) for k in j["rms_after"]},
                 "rms_ratio_least_squares": {k: round(v, 3) for k, v in box["ls"].items()},
                 "named": {k: sorted(e["name"] for e in j["effects"] if e["joint"] == k) for k in j["rms_after"]},
                 "untestable_joints": [u["joint"] for u in j["untested"] if "effect" not in u]})
-        return run_exo, run_base, info
+
+        def run_base_facts():
+            run_base()
+            facts()
+
+        return run_exo, run_base_facts, info
 
     return setup
 
@@ -84,4 +89,4 @@ def cases(quick: bool) -> list[BenchCase]:
         return []
     return [BenchCase("diagnosis_rigid_body_tiago", "per-joint numpy least squares of friction + offset (FIGAROH)",
                       _case_tiago(data), repeats=1, goal=Goal(max_s=20.0),
-                      warmup=False)]   # set-up has run both once already
+                      warmup=not quick)]   # quick: the doctor runs once (its facts come from the timed calls)
