@@ -46,14 +46,22 @@ def _finger():
         return selection.greedy(pool.M, fm.prior, n, "d", pool.ok)
 
     def setup():
-        fm, pool, opt = design()
-        g = greedy()
-        r = np.random.default_rng(0)
-        rand = np.median([criteria.cost("d", fm.prior + pool.M[r.choice(len(pool.M), n, replace=False)].sum(0))
-                          for _ in range(50)])
-        info = {"log det I designed / greedy / median random": f"{-opt.cost:.3f} / {-g.cost:.3f} / {-rand:.3f}",
-                "candidates": int(pool.ok.sum()), "samples": n}
-        return design, greedy, info
+        info, box = {"samples": n}, {}
+
+        def run_design():            # the facts come from the timed calls (the random draws on this side)
+            fm, pool, opt = design()
+            r = np.random.default_rng(0)
+            box["rand"] = np.median([criteria.cost("d", fm.prior + pool.M[r.choice(len(pool.M), n, replace=False)]
+                                                   .sum(0)) for _ in range(50)])
+            box["opt"] = opt.cost
+            info["candidates"] = int(pool.ok.sum())
+
+        def run_greedy():
+            g = greedy()
+            info["log det I designed / greedy / median random"] = \
+                f"{-box['opt']:.3f} / {-g.cost:.3f} / {-box['rand']:.3f}"
+
+        return run_design, run_greedy, info
 
     return setup
 
@@ -103,7 +111,7 @@ def _cable_arm(data: Path):
 def cases(quick: bool) -> list[BenchCase]:
     out = [BenchCase("experiment_finger_samples_50", "greedy D-optimal selection (FIGAROH-style), same information",
                      _finger(), repeats=1 if quick else 3, goal=Goal(max_s=10.0),
-                     warmup=False)]   # set-up has run both designs once already
+                     warmup=not quick)]   # quick: each design runs once (facts from the timed calls)
     data = development_recording("cable_arm/arm_dev.csv") or bundled("recordings/cable_arm_bench.csv")
     if data.exists():
         out.append(BenchCase("experiment_cable_arm_trajectory_60s",
