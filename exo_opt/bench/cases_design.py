@@ -60,19 +60,25 @@ def cases(quick: bool) -> list[BenchCase]:
         sweep = RequirementSweep(factory, {"torque_scale": np.linspace(0.5, 1.5, n_a),
                                            "motor_peak_torque": np.linspace(0.35, 0.8, n_b)})
         reqs = sweep.variants()
-        out = sweep.run(ex, progress=False)
-        ok = out.statuses() == "optimal"
-        K_opt = out.values("K").ravel()
         # grid with the resolution the NLP reaches on K (0.1 % spacing)
         K = np.geomspace(*base.k_bounds, int(np.log(base.k_bounds[1] / base.k_bounds[0]) / np.log(1.001)))
-        Kg, _ = grid_search(base, reqs, K)
-        agree = np.nanmax(np.abs(K_opt[ok] / Kg[ok] - 1)) if ok.any() else float("nan")
-        info = {"variants": len(reqs), **out.counts(), "executor": repr(ex),
-                "ipopt iterations per variant": round(float(np.mean([r["iterations"] for r in out.records])), 2),
-                "grid points per variant": len(K),
-                "max |K_nlp / K_grid - 1| (feasible)": f"{agree:.2e}",
-                "status disagreements with the grid": int(np.sum(ok != np.isfinite(Kg)))}
-        return (lambda: sweep.run(ex, progress=False)), (lambda: grid_search(base, reqs, K)), info
+        info, box = {"variants": len(reqs), "executor": repr(ex), "grid points per variant": len(K)}, {}
+
+        def run_sweep():             # the facts come from the timed calls
+            box["out"] = out = sweep.run(ex, progress=False)
+            info.update(out.counts())
+            info["ipopt iterations per variant"] = round(float(np.mean([r["iterations"] for r in out.records])), 2)
+
+        def run_grid():
+            Kg, _ = grid_search(base, reqs, K)
+            out = box["out"]
+            ok = out.statuses() == "optimal"
+            K_opt = out.values("K").ravel()
+            agree = np.nanmax(np.abs(K_opt[ok] / Kg[ok] - 1)) if ok.any() else float("nan")
+            info["max |K_nlp / K_grid - 1| (feasible)"] = f"{agree:.2e}"
+            info["status disagreements with the grid"] = int(np.sum(ok != np.isfinite(Kg)))
+
+        return run_sweep, run_grid, info
 
     return [
         BenchCase("design_finger_spring_solve", "-", _solve_case("finger_spring_sizing.toml"), repeats=5, goal=Goal(max_s=2.0)),
@@ -84,6 +90,7 @@ def cases(quick: bool) -> list[BenchCase]:
                   warmup=False),   # set-up has computed both once already
         BenchCase("design_hip_sweep_1000", "numpy grid search over K, same model and constraints, 0.1 % K spacing",
                   setup_sweep, repeats=1, target="1000 variants faster than the grid search, shared executor"
-                  + (f" (quick: {n_a * n_b} variants)" if quick else ""),
-                  goal=Goal(min_ratio=1.0), warmup=False),   # set-up has run both once already
+                  + (f" — not judged in quick mode ({n_a * n_b} variants: the worker start-up does not amortize)"
+                     if quick else ""),
+                  goal=None if quick else Goal(min_ratio=1.0), warmup=not quick),   # quick: each side runs once
     ]
