@@ -259,18 +259,22 @@ def cases(quick: bool) -> list[BenchCase]:
         tm = load_problem(PROBLEMS / "finger_torque_map.toml", allowed=["finger_torque_map"])
         prob = tm.problem
         prob.axes = [MapAxis.linspace(a.name, float(a.values[0]), float(a.values[-1]), n_map) for a in prob.axes]
-        res = prob.run()
         base = _map_baseline(prob)
+        info, box = {"grid": f"{n_map}x{n_map}"}, {}
+        prob.run()                   # builds and compiles the map's functions (untimed, cheap)
+
+        def run_exo():               # the facts come from the timed calls
+            box["res"] = res = prob.run()
+            info["valid points"] = int(res.valid.sum())
 
         def run_base():
-            base()
+            Jb, ok_b = base()
+            res = box["res"]
+            v = res.valid.ravel() & ok_b
+            J = res["jacobian"].reshape(-1, prob.allocation.n, prob.allocation.n)
+            info["max |J - J(baseline)| on common points"] = f"{np.nanmax(np.abs(J[v] - Jb[v])):.1e}"
 
-        Jb, ok_b = base()
-        v = res.valid.ravel() & ok_b
-        J = res["jacobian"].reshape(-1, prob.allocation.n, prob.allocation.n)
-        info = {"grid": f"{n_map}x{n_map}", "valid points": int(res.valid.sum()),
-                "max |J - J(baseline)| on common points": f"{np.nanmax(np.abs(J[v] - Jb[v])):.1e}"}
-        return (lambda: prob.run()), run_base, info
+        return run_exo, run_base, info
 
     return [
         BenchCase("finger_control_step_python",
@@ -284,10 +288,10 @@ def cases(quick: bool) -> list[BenchCase]:
         BenchCase("cable_tension_qp_c", "fastest of DAQP, proxsuite, quadprog, OSQP, SLSQP from Python",
                   cable_c, repeats=3 if quick else 5, unit_scale=n_steps, goal=Goal(max_s=2e-6)),
         BenchCase("finger_torque_map", "per point: scipy fsolve closure + numpy Jacobian/limits + Pinocchio "
-                  "RNEA statics", torque_map, repeats=1, goal=Goal(max_s=2.0 * n_map ** 2 / 101 ** 2),
-                  warmup=False,  # set-up has run both maps once already
-                  target="101×101 grid ≤ 2 s" + (f" (quick: {n_map}×{n_map} at the same rate per point, "
-                                                  f"≤ {2.0 * n_map ** 2 / 101 ** 2:.2f} s)" if quick else "")),
+                  "RNEA statics", torque_map, repeats=1, goal=None if quick else Goal(max_s=2.0),
+                  warmup=not quick,  # quick: the baseline map runs once (facts from the timed calls)
+                  target="101×101 grid ≤ 2 s" + (f" — not judged in quick mode ({n_map}×{n_map}: the map's fixed "
+                                                  "set-up does not amortize)" if quick else "")),
     ]
 
 
