@@ -75,3 +75,21 @@ def test_generated_c_equals_the_python_step(programs):
     Yc = CStep(cached_build(dense)).run(U)
     assert np.array_equal(np.isnan(Yp), np.isnan(Yc))
     assert np.nanmax(np.abs(Yp - Yc)) < 1e-12
+
+
+def test_state_and_parameters_assigned_by_the_caller_are_used(programs):
+    """The Python step reads bound buffers: a new ``x`` or ``par`` array must still count."""
+    dense, osqp_prog = programs
+    U = _trajectory(40)
+    a, b = PythonStep(dense), PythonStep(osqp_prog)
+    par = dense.par0.copy()
+    par[dense.params.slice("tau_max")] = 0.05              # a much tighter SEA torque limit
+    a.par, b.par = par.copy(), par.copy()
+    Ya, Yb = a.run(U), b.run(U)
+    sl = dense.outputs.slice("tau_sea")
+    assert np.nanmax(np.abs(Ya[:, sl])) <= 0.05 + 1e-9
+    assert np.nanmax(np.abs(Ya[:, sl] - Yb[:, sl])) < 2e-5
+    a.reset()                                 # state back to x0; the QP keeps its warm start
+    keep = np.ones(dense.outputs.size, bool)
+    keep[dense.outputs.slice("qp_iter")] = False
+    assert np.allclose(a.run(U[:5])[:, keep], PythonStep(dense, par=par).run(U[:5])[:, keep], atol=1e-10, rtol=0)

@@ -127,7 +127,8 @@ def _cable_competitors(dist, As, taus, T, quick: bool, state: dict):
 
 
 def cases(quick: bool) -> list[BenchCase]:
-    n_steps = 100 if quick else 1000
+    n_steps = 100 if quick else 1000           # finger steps (the baseline's closure costs ~5 ms a step)
+    n_cable = 300 if quick else 1000
     n_map = 21 if quick else 101
     state: dict = {}
 
@@ -203,7 +204,7 @@ def cases(quick: bool) -> list[BenchCase]:
     def cable_python():
         from exo_opt.allocation.dense_qp import ActiveSetTensions
 
-        prob, U, As, taus = _cable_sequence(n_steps)
+        prob, U, As, taus = _cable_sequence(n_cable)
         dist = prob.distribution
         ast = ActiveSetTensions.like(dist)
         ast.reset()
@@ -238,7 +239,7 @@ def cases(quick: bool) -> list[BenchCase]:
         from exo_opt.allocation.dense_qp import ActiveSetTensions
         from exo_opt.control.codegen import CStep, cached_build
 
-        prob, U, As, taus = _cable_sequence(n_steps)
+        prob, U, As, taus = _cable_sequence(n_cable)
         dist = prob.distribution
         ast = ActiveSetTensions.like(dist)
         _, T = ast.time_sequence(U, 1)
@@ -283,10 +284,10 @@ def cases(quick: bool) -> list[BenchCase]:
         BenchCase("finger_control_step_c", "same numpy/scipy/DAQP step as finger_control_step_python",
                   finger_c, repeats=3 if quick else 5, unit_scale=n_steps, goal=Goal(max_s=3e-6)),
         BenchCase("cable_tension_qp_python", "fastest of DAQP, proxsuite, quadprog, OSQP, SLSQP (direct form, "
-                  "warm-started) from Python", cable_python, repeats=3 if quick else 7, unit_scale=n_steps,
+                  "warm-started) from Python", cable_python, repeats=3 if quick else 7, unit_scale=n_cable,
                   goal=Goal(min_ratio=1.5)),
         BenchCase("cable_tension_qp_c", "fastest of DAQP, proxsuite, quadprog, OSQP, SLSQP from Python",
-                  cable_c, repeats=3 if quick else 5, unit_scale=n_steps, goal=Goal(max_s=2e-6)),
+                  cable_c, repeats=3 if quick else 5, unit_scale=n_cable, goal=Goal(max_s=2e-6)),
         BenchCase("finger_torque_map", "per point: scipy fsolve closure + numpy Jacobian/limits + Pinocchio "
                   "RNEA statics", torque_map, repeats=1, goal=None if quick else Goal(max_s=2.0),
                   warmup=not quick,  # quick: the baseline map runs once (facts from the timed calls)

@@ -162,7 +162,7 @@ class PythonStep:
         them in place — a step is then three to four C calls and no argument copies."""
         if not all(hasattr(f, "bind_input") for f in (self._pre, self._post)):
             return None                      # CasADi VM fallback: the generic path
-        self._xbuf = self.x
+        self._xbuf, self._parbuf = self.x, self.par
         self._ubuf = np.zeros(self.program.inputs.size)
         self._zero_u = np.zeros(self.program.inputs.size)
         pre, post = self._pre, self._post
@@ -217,6 +217,9 @@ class PythonStep:
         if self.x is not self._xbuf:          # the state was replaced (reset, or set by the caller)
             self._xbuf[:] = self.x
             self.x = self._xbuf
+        if self.par is not self._parbuf:      # new parameters assigned by the caller
+            self._parbuf[:] = self.par
+            self.par = self._parbuf
         self._ubuf[:] = u
         self._pre.call_bound()
         st, n = self._status, len(self._bound)
