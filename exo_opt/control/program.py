@@ -222,9 +222,10 @@ class PythonStep:
             self.par = self._parbuf
         self._ubuf[:] = u
         self._pre.call_bound()
-        st, n = self._status, len(self._bound)
-        st[:n] = -1.0
-        st[n:] = 0.0
+        if len(self._bound) > 1:              # a chain: QPs that do not run report −1, 0
+            n = len(self._bound)
+            self._status[:n] = -1.0
+            self._status[n:] = 0.0
         for solve in self._bound:
             if solve() != 1:                  # fallback chain: the next QP only after infeasibility
                 break
