@@ -102,6 +102,8 @@ def library() -> ctypes.CDLL:
         fn.restype = ctypes.c_int
     cdll.exo_dqpg_solve_report.argtypes = [vp] * 10
     cdll.exo_dqpg_solve_report.restype = ctypes.c_int
+    cdll.exo_dqpg_program_step.argtypes = [vp, vp, vp, ctypes.c_int, vp, vp, vp, vp]
+    cdll.exo_dqpg_program_step.restype = ctypes.c_int
     return cdll
 
 
@@ -225,6 +227,31 @@ class ActiveSetTensions(TensionDistribution):
     def __repr__(self) -> str:
         return (f"ActiveSetTensions({self.nj} joints, {self.nc} cables, t in [{self.lo.min():g}, "
                 f"{self.hi.max():g}] N; dense dual active set in C)")
+
+
+class _Call(ctypes.Structure):
+    _fields_ = [("fn", ctypes.c_void_p), ("arg", ctypes.c_void_p), ("res", ctypes.c_void_p), ("iw", ctypes.c_void_p),
+                ("w", ctypes.c_void_p)]
+
+
+def program_step(pre, qps: list["ActiveSetQP"], data: list[np.ndarray], z: np.ndarray, status: np.ndarray, post):
+    """A zero-argument controller step in one C call: ``pre`` and ``post`` are compiled
+    functions on bound buffers (:meth:`~exo_opt.model.compiled.CompiledFunction.c_call`),
+    ``data`` the five QP arrays per QP (pre's outputs), z and status the buffers post reads.
+    Returns 0, or -1 if a generated function reports an error."""
+    lib = library()
+    calls = (_Call(*pre.c_call()), _Call(*post.c_call()))
+    works = (ctypes.c_void_p * len(qps))(*[q.work_address for q in qps])
+    ptrs = (ctypes.c_void_p * len(data))(*[d.ctypes.data for d in data])
+    y = np.zeros(MMAX)
+    args = (ctypes.addressof(calls[0]), ctypes.addressof(works), ctypes.addressof(ptrs), len(qps), z.ctypes.data,
+            y.ctypes.data, status.ctypes.data, ctypes.addressof(calls[1]))
+    fn = lib.exo_dqpg_program_step
+
+    def step(_keep=(pre, post, qps, data, z, status, calls, works, ptrs, y)) -> int:  # the buffers live with it
+        return fn(*args)
+
+    return step
 
 
 #: C status of :class:`ActiveSetQP` → SolveStatus
@@ -374,6 +401,11 @@ class ActiveSetQP:
         return self.x.copy(), DQPG_OSQP_STATUS[code], self.iterations
 
     @property
+    def work_address(self) -> int:
+        """Address of the C workspace (for :func:`program_step`)."""
+        return self._wp
+
+    @property
     def iterations(self) -> int:
         return int(self._lib.exo_dqpg_iterations(self._wp))
 
@@ -386,4 +418,4 @@ class ActiveSetQP:
 
 
 __all__ = ["DenseQP", "ActiveSetTensions", "ActiveSetQP", "ActiveSetSettings", "ActiveSetSolution", "library",
-           "DQP_STATUS", "DQPG_STATUS", "DQPG_OSQP_STATUS", "INEQ_SOURCE"]
+           "DQP_STATUS", "DQPG_STATUS", "DQPG_OSQP_STATUS", "INEQ_SOURCE", "program_step"]

@@ -159,7 +159,8 @@ class PythonStep:
     def _bind(self):
         """Wire the active-set step's buffers once: pre reads (u, x, par) from this object's
         buffers, each QP reads pre's outputs and writes z and the status, post reads all of
-        them in place — a step is then three to four C calls and no argument copies."""
+        them in place — a step is then one C call (pre, the QP chain, post) and no argument
+        copies."""
         if not all(hasattr(f, "bind_input") for f in (self._pre, self._post)):
             return None                      # CasADi VM fallback: the generic path
         self._xbuf, self._parbuf = self.x, self.par
@@ -176,6 +177,9 @@ class PythonStep:
         post.bind_input(3, outs[-1])
         post.bind_input(4, self._z)
         post.bind_input(5, self._status)
+        from exo_opt.allocation.dense_qp import program_step
+
+        self._one_call = program_step(pre, self.qps, outs[:5 * n], self._z, self._status, post)
         return solves
 
     def reset(self, x0: np.ndarray | None = None) -> None:
@@ -221,15 +225,9 @@ class PythonStep:
             self._parbuf[:] = self.par
             self.par = self._parbuf
         self._ubuf[:] = u
-        self._pre.call_bound()
-        if len(self._bound) > 1:              # a chain: QPs that do not run report −1, 0
-            n = len(self._bound)
-            self._status[:n] = -1.0
-            self._status[n:] = 0.0
-        for solve in self._bound:
-            if solve() != 1:                  # fallback chain: the next QP only after infeasibility
-                break
-        y, xn = self._post.call_bound()
+        if self._one_call():                  # pre, the QP chain and post in one C call
+            raise ProblemError(f"{self.program.name}: a compiled step function reported an error")
+        y, xn = self._post._out
         self._xbuf[:] = xn
         return y.copy()
 

@@ -183,6 +183,12 @@ class CompiledFunction:
         self._in[i] = buf
         self._arg[i] = buf.ctypes.data
 
+    def c_call(self) -> tuple[int, int, int, int, int]:
+        """Addresses (function, argument array, result array, iw, w) for a C caller that
+        evaluates this function on its bound buffers (valid while this object lives)."""
+        return (ctypes.cast(self._fn, ctypes.c_void_p).value, ctypes.addressof(self._arg),
+                ctypes.addressof(self._res), self._iw.ctypes.data, self._w.ctypes.data)
+
     def call_bound(self) -> list[np.ndarray]:
         """Evaluate on the input buffers as they are (see :meth:`bind_input`); returns the
         output buffers (flat, column-major, valid until the next call)."""

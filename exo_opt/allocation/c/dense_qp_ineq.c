@@ -337,3 +337,33 @@ int exo_dqpg_solve_report(exo_dqpg_work* w, const double* Px, const double* q, c
   *iters = (double)w->iters;
   return st;
 }
+
+/* One controller step of a program on this solver, for callers outside C (one call instead
+ * of three): pre (a CasADi-generated function) writes the QP data, the QPs of the fallback
+ * chain read it (k + 1 only after k is primal infeasible) and write z and the status (OSQP
+ * values and iterations, 2 nq entries), post reads them. Each exo_call holds a generated
+ * function and its argument, result and work buffers. Returns 0, or -1 if a generated
+ * function reports an error. */
+typedef int (*exo_casadi_fn)(const double** arg, double** res, long long* iw, double* w, int mem);
+typedef struct {
+  exo_casadi_fn fn;
+  const double** arg;
+  double** res;
+  long long* iw;
+  double* w;
+} exo_call;
+
+int exo_dqpg_program_step(const exo_call* pre, exo_dqpg_work* const* qps, const double* const* data, int nq,
+                          double* z, double* y, double* status, const exo_call* post) {
+  int k;
+  if (pre->fn(pre->arg, pre->res, pre->iw, pre->w, 0)) return -1;
+  if (nq > 1)
+    for (k = 0; k < nq; ++k) { status[k] = -1.0; status[nq + k] = 0.0; }
+  for (k = 0; k < nq; ++k) {
+    const double* const* d = data + 5 * k;
+    int st = exo_dqpg_solve_report(qps[k], d[0], d[1], d[2], d[3], d[4], z, y, &status[k], &status[nq + k]);
+    if (st != 1) break;
+  }
+  if (post->fn(post->arg, post->res, post->iw, post->w, 0)) return -1;
+  return 0;
+}
