@@ -129,8 +129,8 @@ class PythonStep:
     par: parameter vector (default: the program's); x0: initial state. The CasADi parts run
     as compiled C through :func:`exo_opt.model.compiled.fast_function` (CasADi VM if no compiler),
     the QPs with osqp-python on fresh workspaces (same initial state as the generated C), or
-    with the dense active-set solver in C (one ctypes call per QP on the pre function's own
-    buffers) when the program says ``qp_solver = "active_set"``.
+    with the dense active-set solver in C when the program says ``qp_solver = "active_set"``
+    (then pre, the QP chain and post run on buffers wired once, in one ctypes call per step).
     """
 
     def __init__(self, program: StepProgram, par: np.ndarray | None = None, x0: np.ndarray | None = None):
