@@ -46,14 +46,22 @@ def _finger():
         return selection.greedy(pool.M, fm.prior, n, "d", pool.ok)
 
     def setup():
-        fm, pool, opt = design()
-        g = greedy()
-        r = np.random.default_rng(0)
-        rand = np.median([criteria.cost("d", fm.prior + pool.M[r.choice(len(pool.M), n, replace=False)].sum(0))
-                          for _ in range(50)])
-        info = {"log det I designed / greedy / median random": f"{-opt.cost:.3f} / {-g.cost:.3f} / {-rand:.3f}",
-                "candidates": int(pool.ok.sum()), "samples": n}
-        return design, greedy, info
+        info, box = {"samples": n}, {}
+
+        def run_design():            # the facts come from the timed calls (the random draws on this side)
+            fm, pool, opt = design()
+            r = np.random.default_rng(0)
+            box["rand"] = np.median([criteria.cost("d", fm.prior + pool.M[r.choice(len(pool.M), n, replace=False)]
+                                                   .sum(0)) for _ in range(50)])
+            box["opt"] = opt.cost
+            info["candidates"] = int(pool.ok.sum())
+
+        def run_greedy():
+            g = greedy()
+            info["log det I designed / greedy / median random"] = \
+                f"{-box['opt']:.3f} / {-g.cost:.3f} / {-box['rand']:.3f}"
+
+        return run_design, run_greedy, info
 
     return setup
 
@@ -81,25 +89,33 @@ def _cable_arm(data: Path):
         return fm, pool, selection.greedy(pool.M, fm.prior, n, "d", pool.ok)
 
     def setup():
-        fm, traj = design()
-        _, pool, g = greedy()
-        I_t = fm.information(fm.pool(traj.U), np.full(len(traj.t), n / len(traj.t)))
-        I_g = fm.prior + pool.M[g.rows].sum(axis=0)
-        hw = lambda I: " ".join(f"{Z95 * fm.standard_errors(I)[f'l0.cable{i}'] * 1e3:.2f}" for i in (5, 6))  # noqa: E731
-        info = {"IPOPT iterations / status": f"{traj.iterations} / {traj.status}",
-                "predicted elbow l0 95% half-width trajectory [mm]": hw(I_t),
-                "predicted elbow l0 95% half-width greedy selection [mm]": hw(I_g)}
-        return design, greedy, info
+        info, box = {}, {}
+        hw = lambda fm, I: " ".join(f"{Z95 * fm.standard_errors(I)[f'l0.cable{i}'] * 1e3:.2f}"  # noqa: E731
+                                    for i in (5, 6))
+
+        def run_design():            # the facts come from the timed calls (each design runs once)
+            fm, traj = box["design"] = design()
+            I_t = fm.information(fm.pool(traj.U), np.full(len(traj.t), n / len(traj.t)))
+            info["IPOPT iterations / status"] = f"{traj.iterations} / {traj.status}"
+            info["predicted elbow l0 95% half-width trajectory [mm]"] = hw(fm, I_t)
+
+        def run_greedy():
+            fm, pool, g = greedy()
+            info["predicted elbow l0 95% half-width greedy selection [mm]"] = hw(fm, fm.prior + pool.M[g.rows].sum(0))
+
+        return run_design, run_greedy, info
 
     return setup
 
 
 def cases(quick: bool) -> list[BenchCase]:
     out = [BenchCase("experiment_finger_samples_50", "greedy D-optimal selection (FIGAROH-style), same information",
-                     _finger(), repeats=1 if quick else 3, goal=Goal(max_s=10.0))]
+                     _finger(), repeats=1 if quick else 3, goal=Goal(max_s=10.0),
+                     warmup=not quick)]   # quick: each design runs once (facts from the timed calls)
     data = development_recording("cable_arm/arm_dev.csv") or bundled("recordings/cable_arm_bench.csv")
     if data.exists():
         out.append(BenchCase("experiment_cable_arm_trajectory_60s",
                              "greedy D-optimal selection of 300 recorded samples (FIGAROH-style)",
-                             _cable_arm(data), repeats=1, goal=Goal(max_s=60.0)))
+                             _cable_arm(data), repeats=1, goal=Goal(max_s=60.0),
+                             warmup=not quick))   # quick: each design runs once (facts from the timed calls)
     return out
