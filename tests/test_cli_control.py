@@ -51,7 +51,9 @@ def test_closed_loop_cli_hip_and_cable(tmp_path):
     rep = json.loads((tmp_path / "hip" / "result.json").read_text())
     assert rep["locked_output_spectral_radius"] < 1.0
     assert rep["step_response"]["rate_limit+lowpass"]["15.0"]["overshoot_percent"] < 10.0
-    assert rep["status"] == "ok" and rep["units"]["overshoot_percent"] == "%" and rep["units"]["rise_time_s"] == "s"
+    units = rep["units"]
+    assert rep["status"] == "ok" and units["step_response.rate_limit+lowpass.15.0.overshoot_percent"] == "%"
+    assert {u for k, u in units.items() if k.endswith("rise_time_s")} == {"s"}
     assert str(tmp_path / "hip" / "result.json") == rep["files"][-1]
     assert "seed 91.6" in out
     p = problem(tmp_path, "cable_tension", out="c.toml")

@@ -562,11 +562,10 @@ class PopulationResult:
                       "requirements.mcp_start": "rad", "requirements.mcp_end": "rad",
                       "requirements.pip_dip_rom": "rad", "requirements.sigma_min": "1",
                       "requirements.spring": "N·m/rad", "requirements.torque_max": "N·m",
-                      "verification.time_s": "s", "solver.time_s": "s", "solver.build_s": "s"},
+                      "verification.time_s": "s", "solver.time_s": "s", "solver.build_s": "s", "time_s": "s"},
             "solver": {"name": "ipopt", "iterations": rb.iterations, "time_s": rb.time_s, "build_s": rb.build_s,
                        "return_status": rb.ipopt_status, "nominal_iterations": nm.iterations},
             "time_s": self.time_s,
-            "units": {"lengths": "m", "peak_motor_torque": "N·m", "time_s": "s"},
             "figures": self.figures,
         }
 
