@@ -43,8 +43,9 @@ from exo_opt.errors import ProblemError
 
 C_DIR = Path(__file__).resolve().parent / "c"
 SOURCES = [C_DIR / "dense_qp.c", C_DIR / "tension_dqp.c", C_DIR / "dense_qp_ineq.c"]
-#: the general-inequality solver alone (what generated controllers compile in)
+#: the general-inequality solver alone (what generated controllers compile in) and the header it includes
 INEQ_SOURCE = C_DIR / "dense_qp_ineq.c"
+HEADERS = [C_DIR / "dense_chol.h"]
 NMAX = 16
 MMAX = 64
 
@@ -65,7 +66,7 @@ def library() -> ctypes.CDLL:
     from exo_opt.model.compiled import cache_dir, compile_shared
 
     h = hashlib.sha1()
-    for s in SOURCES:
+    for s in SOURCES + HEADERS:
         h.update(s.read_bytes())
     lib = cache_dir() / f"dense_qp_{h.hexdigest()[:16]}.so"
     if not lib.exists():

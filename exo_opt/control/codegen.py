@@ -97,9 +97,10 @@ def generate(program: StepProgram, folder: str | Path, par: np.ndarray | None = 
     dense = program.qp_solver == "active_set" and bool(program.qps)
     include = [folder]
     if dense:
-        from exo_opt.allocation.dense_qp import INEQ_SOURCE, ActiveSetSettings
+        from exo_opt.allocation.dense_qp import HEADERS, INEQ_SOURCE, ActiveSetSettings
 
-        (folder / INEQ_SOURCE.name).write_bytes(INEQ_SOURCE.read_bytes())
+        for src in [INEQ_SOURCE, *HEADERS]:
+            (folder / src.name).write_bytes(src.read_bytes())
         aset = ActiveSetSettings()
     elif program.qps:
         for k, qp in enumerate(program.qps):

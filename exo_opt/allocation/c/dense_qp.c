@@ -17,6 +17,7 @@
  */
 #include <math.h>
 #include <string.h>
+#include "dense_chol.h"
 
 #define DQP_NMAX 16
 
@@ -29,36 +30,6 @@ typedef struct {
   double HN[DQP_NMAX * DQP_NMAX];   /* H^-1 N */
   double L[DQP_NMAX * DQP_NMAX];    /* Cholesky of M = N' H^-1 N (row-major, lower) */
 } dqp_ws;
-
-static int chol(int n, const double* A, double* L) {
-  int i, j, c;
-  for (i = 0; i < n; ++i)
-    for (j = 0; j <= i; ++j) {
-      double s = A[i * n + j];
-      for (c = 0; c < j; ++c) s -= L[i * n + c] * L[j * n + c];
-      if (i == j) {
-        if (!(s > 1e-13 * (fabs(A[i * n + i]) + 1e-300))) return 1;
-        L[i * n + i] = sqrt(s);
-      } else {
-        L[i * n + j] = s / L[j * n + j];
-      }
-    }
-  return 0;
-}
-
-static void chol_solve(int n, const double* L, double* b) {
-  int i, c;
-  for (i = 0; i < n; ++i) {
-    double s = b[i];
-    for (c = 0; c < i; ++c) s -= L[i * n + c] * b[c];
-    b[i] = s / L[i * n + i];
-  }
-  for (i = n - 1; i >= 0; --i) {
-    double s = b[i];
-    for (c = i + 1; c < n; ++c) s -= L[c * n + i] * b[c];
-    b[i] = s / L[i * n + i];
-  }
-}
 
 static void normal(const dqp_ws* w, const double* Ae, int id, double* v) {
   int n = w->n, me = w->me;
@@ -93,7 +64,7 @@ static int factor(dqp_ws* w, const double* Ae) {
       for (i = 0; i < n; ++i) s += w->N[a * n + i] * w->HN[b * n + i];
       M[a * k + b] = M[b * k + a] = s;
     }
-  return k > 0 ? chol(k, M, w->L) : 0;
+  return k > 0 ? dense_chol(k, M, w->L) : 0;
 }
 
 /* x and u of the equality-constrained QP on the active set. */
@@ -110,7 +81,7 @@ static void eqp(dqp_ws* w, const double* f, const double* be, const double* lo, 
     for (i = 0; i < n; ++i) s += w->N[a * n + i] * Hf[i];
     w->u[a] = s;
   }
-  if (k) chol_solve(k, w->L, w->u);
+  if (k) dense_chol_solve(k, w->L, w->u);
   for (i = 0; i < n; ++i) {
     double s = -Hf[i];
     for (a = 0; a < k; ++a) s += w->HN[a * n + i] * w->u[a];
@@ -143,12 +114,12 @@ int exo_dqp_solve(int n, int me, const double* H, const double* f, const double*
         w.Hi[i * n + i] = 1.0 / H[i * n + i];
       }
     } else {
-      if (chol(n, H, Lh)) return 3;
+      if (dense_chol(n, H, Lh)) return 3;
       for (j = 0; j < n; ++j) {       /* H^-1 column by column */
         double e[DQP_NMAX];
         memset(e, 0, sizeof(double) * n);
         e[j] = 1.0;
-        chol_solve(n, Lh, e);
+        dense_chol_solve(n, Lh, e);
         for (i = 0; i < n; ++i) w.Hi[i * n + j] = e[i];
       }
     }
@@ -200,7 +171,7 @@ int exo_dqp_solve(int n, int me, const double* H, const double* f, const double*
         for (i = 0; i < n; ++i) s += w.N[a * n + i] * Hnp[i];
         r[a] = s;
       }
-      if (w.k) chol_solve(w.k, w.L, r);
+      if (w.k) dense_chol_solve(w.k, w.L, r);
       for (i = 0; i < n; ++i) {
         double s = Hnp[i];
         for (a = 0; a < w.k; ++a) s -= w.HN[a * n + i] * r[a];

@@ -21,6 +21,7 @@
  */
 #include <math.h>
 #include <string.h>
+#include "dense_chol.h"
 
 #define DQPG_NMAX 16
 #define DQPG_MMAX 64
@@ -41,36 +42,6 @@ typedef struct {
 
 long exo_dqpg_size(void) { return (long)sizeof(exo_dqpg_work); }
 
-static int g_chol(int n, const double* A, double* L) {
-  int i, j, c;
-  for (i = 0; i < n; ++i)
-    for (j = 0; j <= i; ++j) {
-      double s = A[i * n + j];
-      for (c = 0; c < j; ++c) s -= L[i * n + c] * L[j * n + c];
-      if (i == j) {
-        if (!(s > 1e-13 * (fabs(A[i * n + i]) + 1e-300))) return 1;
-        L[i * n + i] = sqrt(s);
-      } else {
-        L[i * n + j] = s / L[j * n + j];
-      }
-    }
-  return 0;
-}
-
-static void g_chol_solve(int n, const double* L, double* b) {
-  int i, c;
-  for (i = 0; i < n; ++i) {
-    double s = b[i];
-    for (c = 0; c < i; ++c) s -= L[i * n + c] * b[c];
-    b[i] = s / L[i * n + i];
-  }
-  for (i = n - 1; i >= 0; --i) {
-    double s = b[i];
-    for (c = i + 1; c < n; ++c) s -= L[c * n + i] * b[c];
-    b[i] = s / L[i * n + i];
-  }
-}
-
 /* H^-1 of a new H (diagonal: directly; else by Cholesky); skipped when H is unchanged. */
 static int g_hessian(exo_dqpg_work* w, const double* H) {
   int n = w->n, i, j, diag = 1;
@@ -87,12 +58,12 @@ static int g_hessian(exo_dqpg_work* w, const double* H) {
       w->Hi[i * n + i] = 1.0 / H[i * n + i];
     }
   } else {
-    if (g_chol(n, H, Lh)) return 3;
+    if (dense_chol(n, H, Lh)) return 3;
     for (j = 0; j < n; ++j) {
       double e[DQPG_NMAX];
       memset(e, 0, sizeof(double) * n);
       e[j] = 1.0;
-      g_chol_solve(n, Lh, e);
+      dense_chol_solve(n, Lh, e);
       for (i = 0; i < n; ++i) w->Hi[i * n + j] = e[i];
     }
   }
@@ -131,7 +102,7 @@ static int g_factor(exo_dqpg_work* w, const double* A, const double* l, const do
       for (i = 0; i < n; ++i) s += w->N[a * n + i] * w->HN[b * n + i];
       M[a * k + b] = M[b * k + a] = s;
     }
-  return k > 0 ? g_chol(k, M, w->L) : 0;
+  return k > 0 ? dense_chol(k, M, w->L) : 0;
 }
 
 /* minimizer x and multipliers w on the active set (equality-constrained QP) */
@@ -149,7 +120,7 @@ static void g_eqp(exo_dqpg_work* w, const double* f, const double* A, const doub
     for (i = 0; i < n; ++i) s += w->N[a * n + i] * Hf[i];
     w->w[a] = s;
   }
-  if (k) g_chol_solve(k, w->L, w->w);
+  if (k) dense_chol_solve(k, w->L, w->w);
   for (i = 0; i < n; ++i) {
     double s = -Hf[i];
     for (a = 0; a < k; ++a) s += w->HN[a * n + i] * w->w[a];
@@ -257,7 +228,7 @@ int exo_dqpg_solve(exo_dqpg_work* w, const double* H, const double* f, const dou
         for (i = 0; i < n; ++i) s += w->N[a * n + i] * Hnp[i];
         r[a] = s;
       }
-      if (w->k) g_chol_solve(w->k, w->L, r);
+      if (w->k) dense_chol_solve(w->k, w->L, r);
       for (i = 0; i < n; ++i) {
         double s = Hnp[i];
         for (a = 0; a < w->k; ++a) s -= w->HN[a * n + i] * r[a];
