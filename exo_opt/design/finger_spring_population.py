@@ -42,7 +42,7 @@ import numpy as np
 
 from exo_opt.design.finger_spring import JOINTS, SEED_STIFFNESS, FingerSpringSizing
 from exo_opt.design.nlp import DesignNLP
-from exo_opt.design.population import (FORMULATIONS, RobustSettings, check_population_in_model,
+from exo_opt.design.population import (FORMULATIONS, RobustSettings, ServedFractions, check_population_in_model,
                                        scenario_wearers)
 from exo_opt.design.sweep import ProblemFile
 from exo_opt.errors import ProblemError
@@ -257,7 +257,7 @@ class FingerSpringPopulationDesign(FingerSpringSizing):
 
 
 @dataclass
-class SpringPopulationResult:
+class SpringPopulationResult(ServedFractions):
     """Robust vs single-hand spring rates and their coverage of a fresh population."""
 
     problem: FingerSpringPopulationDesign
@@ -288,25 +288,6 @@ class SpringPopulationResult:
     @property
     def nominal_records(self) -> list:
         return self.records["nominal"]
-
-    @staticmethod
-    def _fraction(records) -> float | None:
-        return float(np.mean([r["served"] for r in records])) if records else None
-
-    @property
-    def served_fraction(self) -> float | None:
-        return self._fraction(self.robust_records)
-
-    @property
-    def nominal_served_fraction(self) -> float | None:
-        return self._fraction(self.nominal_records)
-
-    @staticmethod
-    def _reasons(records) -> dict:
-        out: dict[str, int] = {}
-        for r in records:
-            out[r["reason"]] = out.get(r["reason"], 0) + 1
-        return out
 
     def active_wearers(self) -> list[dict]:
         """Scenario wearers whose constraints hold with a non-zero multiplier (who limits the design)."""

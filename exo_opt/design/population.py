@@ -477,27 +477,10 @@ def _verify_local(problem, item):
     return problem.verify_wearer(dict(design), wearer, start)
 
 
-@dataclass
-class PopulationResult:
-    """Robust vs single-hand design and their coverage of a fresh population."""
-
-    problem: ExoFingPopulationDesign
-    robust: RobustSolution
-    nominal: RobustSolution
-    scenarios: Population
-    scenario_info: dict
-    fresh: Population
-    robust_records: list
-    nominal_records: list
-    seed: int
-    executor: str
-    verify_s: float
-    time_s: float
-    figures: list = field(default_factory=list)
-
-    @property
-    def status(self) -> str:
-        return self.robust.status
+class ServedFractions:
+    """Shares of fresh wearers served by the robust and the nominal design, from the
+    verification records (``robust_records`` / ``nominal_records``: dicts with ``served``
+    and ``reason``) of a population result."""
 
     @staticmethod
     def _fraction(records) -> float | None:
@@ -517,6 +500,29 @@ class PopulationResult:
         for r in records:
             out[r["reason"]] = out.get(r["reason"], 0) + 1
         return out
+
+
+@dataclass
+class PopulationResult(ServedFractions):
+    """Robust vs single-hand design and their coverage of a fresh population."""
+
+    problem: ExoFingPopulationDesign
+    robust: RobustSolution
+    nominal: RobustSolution
+    scenarios: Population
+    scenario_info: dict
+    fresh: Population
+    robust_records: list
+    nominal_records: list
+    seed: int
+    executor: str
+    verify_s: float
+    time_s: float
+    figures: list = field(default_factory=list)
+
+    @property
+    def status(self) -> str:
+        return self.robust.status
 
     def active_wearers(self) -> list[dict]:
         out = []
