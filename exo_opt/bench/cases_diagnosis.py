@@ -240,7 +240,7 @@ def cases(quick: bool) -> list[BenchCase]:
     # quick mode: each diagnosis runs once (no untimed warm-up: the models compile in set-up);
     # the rate targets need their full samples and are not judged on the quick ones
     fp_goal = Goal(check=lambda i: i["false_positive_rate"] <= 0.05, check_text="false-positive rate ≤ 5 %")
-    mixed_goal = Goal(check=lambda i: _fraction(i["exact_set"]) >= 15 / 16,
+    mixed_goal = Goal(check=lambda i: _fraction(i["correct"]) >= 15 / 16,
                       check_text="exact set or honest ambiguity in ≥ 15/16 of the cases")
     not_judged = " — not judged in quick mode ({} recordings of 20 s)"
     return [
