@@ -156,3 +156,17 @@ def test_demo_runs_every_step(tmp_path, capsys):
 def test_check_accepts_every_bundled_model(path, capsys):
     assert main(["check", str(path), "--samples", "10"]) == 0
     assert "closure at the nominal configuration" in capsys.readouterr().out
+
+
+def test_closed_stdout_pipe_ends_quietly():
+    """``exo-opt check ... | head``: the reader goes away; no traceback, the SIGPIPE exit code."""
+    import os
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "exo_opt.cli", "check", str(FINGER)], stdout=w,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert proc.returncode == 141 and "Traceback" not in proc.stderr and proc.stderr == ""

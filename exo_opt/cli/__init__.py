@@ -95,10 +95,25 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"exo-opt {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (``exo-opt ... | head``): stop quietly
+        _silence_stdout()
+        return 141
     finally:
         warnings.formatwarning = saved_format
         if saved_sigterm is not None:
             signal.signal(signal.SIGTERM, saved_sigterm)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's final flush of a closed pipe does
+    not print a traceback."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def _one_line_warning(message, category, filename, lineno, line=None) -> str:
