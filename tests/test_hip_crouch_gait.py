@@ -49,7 +49,9 @@ def test_crouch_case_tracks_the_seeds_16_Nm_and_detects_the_events(tmp_path, cap
     r = json.loads((tmp_path / "o" / "result.json").read_text())
     assert r["status"] == "ok" and r["recording"]["gait"] == "crouch"
     assert r["seed_assistance_Nm"] == SEED_CROUCH_ASSISTANCE_NM == 16.0
-    assert r["units"]["phase_error_rms"] == "% of the stride" and r["units"]["mean_torque_Nm"] == "N·m"
+    units = r["units"]
+    assert units["phase_error_rms"] == "% of the stride"
+    assert {u for k, u in units.items() if k.endswith("mean_torque_Nm")} == {"N·m"}
     sc = r["schemes"]["extension 16 N m in LR + MidSt"]
     g = sc["gait_events"]
     # 7 strides x 7 phases after the first swing: most events found, none invented; the
