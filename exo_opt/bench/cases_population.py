@@ -12,7 +12,7 @@
 
 from __future__ import annotations
 
-from exo_opt.bench import BenchCase
+from exo_opt.bench import BenchCase, Goal
 from exo_opt.data import bundled
 
 
@@ -66,9 +66,14 @@ def solve_setup(n: int):
 
 def cases(quick: bool) -> list[BenchCase]:
     nv, ns = (40, 10) if quick else (1000, 200)
+    nj = " — not judged in quick mode ({} {})"
     return [
         BenchCase(f"population_verify_{1000 if not quick else nv}", "the same sweep on 1 worker (in-process)",
-                  verify_setup(nv), repeats=1, target="scales with workers (2 vs 1)"),
+                  verify_setup(nv), repeats=1,
+                  target="scales with workers: 2 workers ≥ 1.3× faster than 1"
+                         + (nj.format(nv, "wearers: start-up does not amortize") if quick else ""),
+                  goal=None if quick else Goal(min_ratio=1.3)),
         BenchCase(f"population_robust_solve_{200 if not quick else ns}", "-", solve_setup(ns), repeats=1,
-                  target="≤ 5 min for 200 scenarios", warmup=not quick),
+                  target="≤ 5 min for 200 scenarios" + (nj.format(ns, "scenarios") if quick else ""),
+                  goal=None if quick else Goal(max_s=300.0), warmup=not quick),
     ]
