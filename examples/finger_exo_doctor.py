@@ -5,6 +5,9 @@ urdf/index_finger_exo_testbed.urdf integrated with Pinocchio's constrained dynam
 two loops, PD-tracking a multi-sine, with 2 mN·m·s/rad viscous friction hidden on exo_mcp and a
 1 mN·m passive torque on exo_pip; torque noise 0.2 mN·m), diagnoses it with
 problems/finger_exo_diagnosis.toml and writes OUT_DIR/doctor/diagnosis.json and figures.
+
+``python examples/finger_exo_doctor.py each`` instead hides each joint effect alone (seed 2,
+same motion and noise) and prints what the doctor names for it.
 """
 
 from __future__ import annotations
@@ -15,19 +18,29 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def record(out_dir: str | Path, seed: int = 2) -> Path:
-    from exo_opt import effects as fx
+EXCITATION = dict(amplitude=0.3, centre=(0.15, 0.35), f_min=0.3, f_max=2.0, kp=0.05, kd=1e-3)
+NOISE = dict(duration=8.0, torque_noise=2e-4, position_noise=2e-5, velocity_noise=1e-3)
+
+
+def simulate(hidden: dict, seed: int = 2):
+    """8 s of the testbed with ``hidden`` effects; the testbed's inertias are 1e-5..1e-4 kg·m²,
+    so the PD gains and the noise are scaled to them."""
     from exo_opt.diagnosis.rigid_body_sim import Excitation, simulate_recording
     from exo_opt.problems import load_problem
-    from exo_opt.signals.recording import Recording, write_csv
 
     problem = load_problem(ROOT / "problems" / "finger_exo_diagnosis.toml")
+    rec = simulate_recording(str(problem.model_path), problem.joints, hidden, excitation=Excitation(**EXCITATION),
+                             seed=seed, **NOISE)
+    return problem, rec
+
+
+def record(out_dir: str | Path, seed: int = 2) -> Path:
+    from exo_opt import effects as fx
+    from exo_opt.signals.recording import Recording, write_csv
+
     hidden = {"exo_mcp": [fx.create("viscous_friction", coefficient=2e-3)],
               "exo_pip": [fx.create("torque_offset", torque=1e-3)]}
-    # the testbed's inertias are 1e-5..1e-4 kg·m²: PD gains and noise scaled to them
-    excitation = Excitation(amplitude=0.3, centre=(0.15, 0.35), f_min=0.3, f_max=2.0, kp=0.05, kd=1e-3)
-    rec = simulate_recording(str(problem.model_path), problem.joints, hidden, duration=8.0, excitation=excitation,
-                             torque_noise=2e-4, position_noise=2e-5, velocity_noise=1e-3, seed=seed)
+    _, rec = simulate(hidden, seed)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "recording.csv"
@@ -35,9 +48,26 @@ def record(out_dir: str | Path, seed: int = 2) -> Path:
     return path
 
 
+def each() -> None:
+    from exo_opt import effects as fx
+
+    for joint, effect in [("exo_mcp", fx.create("viscous_friction", coefficient=2e-3)),
+                          ("exo_pip", fx.create("torque_offset", torque=1e-3)),
+                          ("exo_pip", fx.create("actuator_inertia", inertia=1e-5)),
+                          ("exo_mcp", fx.create("time_delay", delay=0.008)),
+                          ("exo_mcp", fx.create("joint_coulomb_friction", torque=1e-3))]:
+        problem, rec = simulate({joint: [effect]})
+        d = problem.diagnose(rec, problem.model([]), seed=0)
+        named = [(e["joint"], e["name"], e["parameters"]) for e in d.effects()]
+        print(f"hidden {joint}: {effect!r} -> {named} [{d.verdict}]", flush=True)
+
+
 if __name__ == "__main__":
     from exo_opt.cli import main
 
+    if len(sys.argv) > 1 and sys.argv[1] == "each":
+        each()
+        sys.exit(0)
     out = sys.argv[1] if len(sys.argv) > 1 else "out/finger_exo"
     data = record(out)
     sys.exit(main(["diagnose", str(ROOT / "problems" / "finger_exo_diagnosis.toml"), "--data", str(data),

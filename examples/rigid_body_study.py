@@ -7,6 +7,11 @@ N_EFFECT times with hidden joint effects (each single effect and the friction / 
 pairs in turn, on alternating joints, magnitudes drawn 0.75–1.25 × a reference), diagnoses
 each, and counts: recordings with any named effect among the clean ones; joints whose named
 set equals the hidden set; true values inside the reported 95 % intervals.
+
+``python examples/rigid_body_study.py spread N`` hides each single effect at its reference
+magnitude on shoulder_pitch in N recordings (noise seeds 500…) and prints, per effect, the
+mean bias of the estimate and its spread against the mean reported standard error (a ratio
+above 1: the intervals are too narrow).
 """
 
 from __future__ import annotations
@@ -75,7 +80,32 @@ def study(n_clean: int, n_effect: int, seed0: int = 1000, log=None) -> dict:
     return out
 
 
+def spread(n: int, log=print) -> dict:
+    """Per single effect: mean relative bias [%] and std(estimates) / mean(s.e.) over n recordings."""
+    from exo_opt import effects as fx
+
+    out = {}
+    for name in ("actuator_inertia", "time_delay", "joint_coulomb_friction", "viscous_friction"):
+        p, val = REFERENCE[name]
+        est, se = [], []
+        for s in range(n):
+            d = diagnose({"shoulder_pitch": [fx.create(name, **{p: val})]}, 500 + s)
+            e = [e for e in d.effects() if e["joint"] == "shoulder_pitch" and e["effect"] == name]
+            if e:
+                est.append(e[0]["parameters"][p])
+                se.append(e[0]["standard_errors"][p])
+        est, se = np.array(est), np.array(se)
+        out[name] = {"named": len(est), "bias_percent": float(100 * (est.mean() - val) / val),
+                     "spread_over_se": float(est.std(ddof=1) / se.mean())}
+        log(f"{name}: named {len(est)}/{n}, mean bias {out[name]['bias_percent']:+.2f} %, "
+            f"spread / reported s.e. {out[name]['spread_over_se']:.2f}")
+    return out
+
+
 if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "spread":
+        spread(int(sys.argv[2]) if len(sys.argv) > 2 else 8)
+        sys.exit(0)
     n_clean = int(sys.argv[1]) if len(sys.argv) > 1 else 20
     n_eff = int(sys.argv[2]) if len(sys.argv) > 2 else 14
     t0 = time.perf_counter()

@@ -137,19 +137,6 @@ def _verified(entry: Path, key: str, binaries: list[str]) -> bool:
         return False
 
 
-def _remove_stale(root: Path) -> None:
-    """Remove staging folders of builds whose process is gone (killed mid-build)."""
-    from exo_opt.output import _alive
-
-    for d in list(root.glob(".staging_*")) + list(root.glob(".old_*")):
-        try:
-            pid = int(d.name.split("_")[1])
-        except (IndexError, ValueError):
-            continue
-        if pid != os.getpid() and not _alive(pid):
-            shutil.rmtree(d, ignore_errors=True)
-
-
 def cached_build(tag: str, key: str, binaries: list[str], build: Callable[[Path], None]) -> Path:
     """Folder ``<cache>/<tag>_<key[:24]>`` holding ``binaries`` built by ``build(folder)``.
 
@@ -162,7 +149,9 @@ def cached_build(tag: str, key: str, binaries: list[str], build: Callable[[Path]
     entry = root / f"{tag}_{key[:24]}"
     if entry.exists() and _verified(entry, key, binaries):
         return entry
-    _remove_stale(root)
+    from exo_opt.output import remove_stale
+
+    remove_stale(root, (".staging_*", ".old_*"))  # builds killed mid-way
     try:
         staging = Path(tempfile.mkdtemp(prefix=f".staging_{os.getpid()}_{tag}_", dir=root))
     except OSError as exc:

@@ -91,14 +91,7 @@ def check_output_file(path, what: str = "output file", allow_stdout: bool = Fals
     if text == STDOUT:
         raise OutputError(f"{what}: '-' (standard output) is not supported here; give a file name")
     p = Path(text)
-    try:
-        st = os.lstat(p)
-    except FileNotFoundError:
-        st = None
-    except NotADirectoryError:
-        raise OutputError(f"{what} '{p}': a parent of it is not a directory") from None
-    except OSError as exc:
-        raise OutputError(f"{what} '{p}': {exc.strerror}") from None
+    st = _lstat(p, what)
     if st is not None:
         if not stat.S_ISREG(st.st_mode):
             raise OutputError(f"{what} '{p}' is {_kind(st.st_mode)}; refusing to replace it "
@@ -106,6 +99,19 @@ def check_output_file(path, what: str = "output file", allow_stdout: bool = Fals
         if not os.access(p, os.W_OK):
             raise OutputError(f"{what} '{p}' is read-only")
     _writable_parent(p, what)
+
+
+def _lstat(p: Path, what: str):
+    """``os.lstat(p)``, None when ``p`` does not exist; a parent that is not a folder or any
+    other OS error is an :class:`OutputError` naming ``what``."""
+    try:
+        return os.lstat(p)
+    except FileNotFoundError:
+        return None
+    except NotADirectoryError:
+        raise OutputError(f"{what} '{p}': a parent of it is not a directory") from None
+    except OSError as exc:
+        raise OutputError(f"{what} '{p}': {exc.strerror}") from None
 
 
 def check_output_dir(path, what: str = "output folder") -> None:
@@ -117,12 +123,7 @@ def check_output_dir(path, what: str = "output folder") -> None:
     if not text.strip():
         raise OutputError(f"{what}: empty path")
     p = Path(text)
-    try:
-        st = os.lstat(p)
-    except FileNotFoundError:
-        st = None
-    except NotADirectoryError:
-        raise OutputError(f"{what} '{p}': a parent of it is not a directory") from None
+    st = _lstat(p, what)
     if st is not None:
         if not stat.S_ISDIR(st.st_mode):
             raise OutputError(f"{what} '{p}' exists and is {_kind(st.st_mode)}, not a folder")
@@ -168,8 +169,10 @@ class _RunFolder:
         shutil.rmtree(self.staging, ignore_errors=True)
 
 
-def _remove_stale_staging(root: Path) -> None:
-    for d in root.glob(".staging_*"):
+def remove_stale(root: Path, patterns: tuple[str, ...] = (".staging_*",)) -> None:
+    """Remove the folders ``root/<pattern>`` named ``<prefix>_<pid>_...`` whose process is gone
+    (a run or build killed midway); those of live processes and of this one are kept."""
+    for d in [d for pat in patterns for d in root.glob(pat)]:
         try:
             pid = int(d.name.split("_")[1])
         except (IndexError, ValueError):
@@ -208,7 +211,7 @@ def run_folder(path, what: str = "output folder"):
                 raise OutputError(f"{what} '{root}' is in use by another exo-opt run; "
                                   "wait for it or choose another --out") from None
             raise
-        _remove_stale_staging(root)
+        remove_stale(root)
         run = _RunFolder(root)
         token = _ACTIVE.set(run)
         try:

@@ -243,14 +243,20 @@ class ExoFingLinkDesign(_LinkDesignBase):
         """Torsional springs at PIP and DIP: τ = k_s θ."""
         return self.joint_load({self.i_pip: k_s * q[self.i_pip], self.i_dip: k_s * q[self.i_dip]})
 
+    def motion_requirements(self, nlp: DesignNLP) -> tuple:
+        """The requirement parameters of the flexion task, in this order: MCP start and end
+        [rad], PIP+DIP range [rad], smallest σ_min(J_s) [-], PIP/DIP spring [N·m/rad]."""
+        rq = self.req
+        return (nlp.requirement("mcp_start", rq.mcp_start, "rad", "MCP flexion at the start of the motion"),
+                nlp.requirement("mcp_end", rq.mcp_end, "rad", "MCP flexion to reach"),
+                nlp.requirement("pip_dip_rom", rq.pip_dip_rom, "rad", "PIP+DIP flexion range to reach"),
+                nlp.requirement("sigma_min", rq.sigma_min, "", "distance from singularity σ_min(J_s)"),
+                nlp.requirement("spring", rq.spring, "N·m/rad", "torsional spring at PIP and DIP"))
+
     def build(self) -> DesignNLP:
         sysm, rq = self.system, self.req
         nlp = DesignNLP(self.name, self.settings)
-        mcp_start = nlp.requirement("mcp_start", rq.mcp_start, "rad", "MCP flexion at the start of the motion")
-        mcp_end = nlp.requirement("mcp_end", rq.mcp_end, "rad", "MCP flexion to reach")
-        pd_rom = nlp.requirement("pip_dip_rom", rq.pip_dip_rom, "rad", "PIP+DIP flexion range to reach")
-        sigma = nlp.requirement("sigma_min", rq.sigma_min, "", "distance from singularity σ_min(J_s)")
-        k_s = nlp.requirement("spring", rq.spring, "N·m/rad", "torsional spring at PIP and DIP")
+        mcp_start, mcp_end, pd_rom, sigma, k_s = self.motion_requirements(nlp)
         free = {k for k, nm in enumerate(sysm.coordinate_names) if nm not in sysm.roles["limb"]}
         fractions = lobatto(rq.samples)
         starts = {s: self.initial_postures(s) for s in rq.sizes}

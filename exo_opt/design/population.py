@@ -223,11 +223,7 @@ class ExoFingPopulationDesign(ExoFingLinkDesign):
         for n in self.finger:
             p_list[sysm.parameter_index(n)] = nlp.requirement(n, float(sysm.p_nominal[sysm.parameter_index(n)]), "m",
                                                               "wearer's finger length")
-        mcp_start = nlp.requirement("mcp_start", rq.mcp_start, "rad", "MCP flexion at the start of the motion")
-        mcp_end = nlp.requirement("mcp_end", rq.mcp_end, "rad", "MCP flexion to reach")
-        pd_rom = nlp.requirement("pip_dip_rom", rq.pip_dip_rom, "rad", "PIP+DIP flexion range to reach")
-        sigma = nlp.requirement("sigma_min", rq.sigma_min, "", "distance from singularity σ_min(J_s)")
-        k_s = nlp.requirement("spring", rq.spring, "N·m/rad", "torsional spring at PIP and DIP")
+        mcp_start, mcp_end, pd_rom, sigma, k_s = self.motion_requirements(nlp)
         free = {k for k, nm in enumerate(sysm.coordinate_names) if nm not in sysm.roles["limb"]}
         fractions = lobatto(rq.samples)
         p_num = self.parameter_values()
