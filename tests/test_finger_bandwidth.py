@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_opt.control.bandwidth import Chirp
+from exo_opt.signals.excitation import Chirp
 from exo_opt.signals.metrics import frequency_response
 from exo_opt.control.finger import exo_torque_program
 from exo_opt.control.finger_bandwidth import SEED_BANDWIDTH_MIN_HZ, locked_sea_chirp

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from exo_opt.actuators import LockedOutputPlant
-from exo_opt.control.bandwidth import Chirp, fit_second_order, simulate_second_order
+from exo_opt.control.bandwidth import fit_second_order, simulate_second_order
+from exo_opt.signals.excitation import Chirp
 from exo_opt.signals.metrics import frequency_response
 from exo_opt.control.hip_bandwidth import SEED_BANDWIDTH, hip_chirp_study
 from exo_opt.control.hip_sim import HipPlant
@@ -31,7 +32,7 @@ def test_frequency_response_and_bandwidth_of_a_known_second_order_system():
     estimate follows |G| = 1/√((1 − r²)² + (2ζr)²) and the −3 dB point is the closed form
     f_n √(1 − 2ζ² + √((1 − 2ζ²)² + 1)) = 5.10 Hz."""
     dt, zeta, fn = 0.002, 0.7, 5.0
-    ch = Chirp(1.0, 0.5, 50.0, 20.0)
+    ch = Chirp(1.0, 0.5, 50.0, 20.0, "log")
     t = np.arange(int(20.0 / dt)) * dt
     u = ch(t)
     y = simulate_second_order(dt, u, 1.0, 2 * np.pi * fn, zeta)

@@ -1,7 +1,8 @@
 """Closed-loop torque bandwidth by simulated chirp experiments (De Groof sec. II-D,
 Agarwal 2015 sec. 7.1.3 / 8.1.3).
 
-Excitation. A chirp torque setpoint of amplitude A [N·m] sweeping f0 → f1 [Hz] in T [s]:
+Excitation (:class:`exo_opt.signals.excitation.Chirp`, the project's one chirp). A chirp torque
+setpoint of amplitude A [N·m] sweeping f0 → f1 [Hz] in T [s]:
 
     logarithmic (De Groof: "1-100 Hz logarithmic chirp"):
         τ_d(t) = A sin(2π f0 T/ln(f1/f0) · (exp(t ln(f1/f0)/T) − 1)),   f(t) = f0 (f1/f0)^(t/T)
@@ -20,49 +21,7 @@ fit is reported as in MATLAB ``compare``: fit = 100 (1 − ‖y − ŷ‖ / ‖y
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-
-from exo_opt.errors import ProblemError
-
-
-@dataclass(frozen=True)
-class Chirp:
-    """Chirp setpoint: amplitude [N·m], f0 → f1 [Hz] over duration [s], "log" or "linear"."""
-
-    amplitude: float
-    f0: float = 1.0
-    f1: float = 100.0
-    duration: float = 10.0
-    kind: str = "log"
-
-    def __post_init__(self):
-        if self.kind not in ("log", "linear"):
-            raise ProblemError(f"chirp kind must be 'log' or 'linear', got {self.kind!r}")
-        if not (0 < self.f0 < self.f1) or not self.duration > 0 or not self.amplitude > 0:
-            raise ProblemError(f"chirp needs 0 < f0 < f1 [Hz], duration > 0 s and amplitude > 0 N m; got "
-                               f"f0 = {self.f0}, f1 = {self.f1}, duration = {self.duration}, "
-                               f"amplitude = {self.amplitude}")
-
-    def phase(self, t):
-        """Phase 2π ∫ f dt [rad] at time t [s]."""
-        t = np.asarray(t, dtype=float)
-        if self.kind == "log":
-            L = np.log(self.f1 / self.f0)
-            return 2 * np.pi * self.f0 * self.duration / L * (np.exp(t * L / self.duration) - 1.0)
-        return 2 * np.pi * (self.f0 * t + (self.f1 - self.f0) * t ** 2 / (2 * self.duration))
-
-    def frequency(self, t):
-        """Instantaneous frequency [Hz] at time t [s]."""
-        t = np.asarray(t, dtype=float)
-        if self.kind == "log":
-            return self.f0 * (self.f1 / self.f0) ** (t / self.duration)
-        return self.f0 + (self.f1 - self.f0) * t / self.duration
-
-    def __call__(self, t):
-        """Setpoint τ_d(t) [N·m]."""
-        return self.amplitude * np.sin(self.phase(t))
 
 
 def simulate_second_order(dt: float, u: np.ndarray, gain: float, wn: float, zeta: float) -> np.ndarray:

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from exo_opt.control.bandwidth import Chirp, fit_second_order
+from exo_opt.control.bandwidth import fit_second_order
+from exo_opt.signals.excitation import Chirp
 from exo_opt.signals.metrics import frequency_response
 from exo_opt.control.program import PythonStep, StepProgram
 

@@ -17,7 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from exo_opt.control.bandwidth import Chirp
+from exo_opt.signals.excitation import Chirp
 from exo_opt.signals.metrics import frequency_response
 from exo_opt.control.hip_sim import HipPlant, HipSEASimulation
 

@@ -328,3 +328,45 @@ def quasi_static(system: System, motion: OpenCloseCycles, joints: FingerJoints, 
     motor, V = np.array(motor), np.array(V)
     return Run(np.asarray(t), np.array(Q), np.zeros((len(t), system.nq)), motor, motor * V,
                np.array([motion.phase(x) for x in t]))
+
+
+def peak_decomposition(dyn: ConstrainedDynamics, run: Run, k: int, motion: OpenCloseCycles,
+                       gravity: tuple = (0.0, 9.81, 0.0)) -> dict:
+    """Split the motor torques of a 0-DOF run (rigid loops, both inputs prescribed) at sample
+    ``k`` into its sources [N·m]. On the closed chain the motor torques are
+    τ_a = Tᵀ (M v̇ + C(q, v) v − Q),  T = ∂q/∂q_a (tangent map: J_c T = 0, S_a T = I),
+    so with Q = −Σ_j e_j (k_j (q_j − q_j0) + c_j q̇_j) each term is a share: ``inertia``
+    Tᵀ(M v̇ + C v), per finger joint its ``spring`` Tᵀe_j k_j(q_j − q_j0) and ``damping``
+    Tᵀe_j c_j q̇_j; ``sum`` of the shares against the run's ``motor``. ``gravity_if_in_plane``:
+    Tᵀ g(q) with world gravity ``gravity`` [m/s²] in the model plane (palm down by default:
+    +y toward the palm) — the model has none, so it is not in the sum."""
+    sysm, model = dyn.system, dyn.system.model
+    q, v = run.q[k], run.v[k]
+    st = dyn.evaluate(q, v, motion(run.t[k]))
+    T = ClosureSolver(sysm, independent=list(dyn.prescribed)).tangent_map(q)
+    data = model.createData()
+    saved = model.gravity.copy()
+    try:
+        model.gravity = pin.Motion(np.zeros(3), np.zeros(3))
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        Cv = pin.rnea(model, data, q, v, np.zeros(sysm.nq))
+        model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
+        g = pin.computeGeneralizedGravity(model, data, q)
+    finally:
+        model.gravity = saved
+    shares = {"inertia": T.T @ (M @ st.a + Cv)}
+    for j in dyn.joints:
+        i = sysm.index(j.joint)
+        shares[f"{j.joint}_spring"] = T[i] * j.stiffness * (q[i] - j.rest)
+        shares[f"{j.joint}_damping"] = T[i] * j.damping * v[i]
+    total = sum(shares.values())
+    motors = list(dyn.prescribed)
+    out = {name: dict(zip(motors, map(float, val))) for name, val in shares.items()}
+    out["sum"] = dict(zip(motors, map(float, total)))
+    out["motor"] = dict(zip(motors, map(float, st.motor)))
+    out["gravity_if_in_plane"] = dict(zip(motors, map(float, T.T @ g)))
+    out["t"] = float(run.t[k])
+    out["configuration"] = {n: float(q[sysm.index(n)]) for n in ("delta", "beta", "mcp", "pip", "dip")
+                            if n in sysm.coordinate_names}
+    return out

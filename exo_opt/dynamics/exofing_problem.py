@@ -32,7 +32,8 @@ from exo_opt.config import check_keys, number, numbers, resolve_relative
 from exo_opt.control.report import ClosedLoopResult, plot_panels
 from exo_opt.dynamics.constrained import ConstrainedDynamics
 from exo_opt.dynamics.exofing import (SEED, FingerJoints, Materials, Run, Straps, apply_materials, closed_start,
-                                      quasi_static, simulate, strapped_guess)
+                                      peak_decomposition, quasi_static, simulate, strapped_guess)
+from exo_opt.dynamics.exofing_geometry import reconstruction_sensitivity
 from exo_opt.dynamics.motion import OpenCloseCycles
 from exo_opt.errors import ProblemError
 from exo_opt.model.system import System
@@ -92,6 +93,59 @@ def peaks(run: Run) -> dict:
         out["peak_motor_torque_by_phase"][name] = {m: float(np.max(np.abs(run.motor[k, i])))
                                                    for i, m in enumerate(MOTORS)}
     return out
+
+
+def _strokes(phase: np.ndarray, which: int) -> list[slice]:
+    """Index ranges of the contiguous runs of ``phase == which`` (one per stroke)."""
+    k = np.flatnonzero(phase == which)
+    if not len(k):
+        return []
+    cut = np.flatnonzero(np.diff(k) > 1)
+    starts = np.concatenate([[k[0]], k[cut + 1]])
+    ends = np.concatenate([k[cut], [k[-1]]])
+    return [slice(int(a), int(b) + 1) for a, b in zip(starts, ends)]
+
+
+def extension_energy(run: Run, system: System, finger: FingerJoints) -> dict:
+    """Mechanical energy balance of each extension (opening) stroke [J] and the back-driven
+    servo view of its power [W].
+
+    Over a stroke [t_a, t_b]: motor work W_i = ∫ τ_i ω_i dt per motor; finger-spring energy
+    V_f = Σ_j ½ k (θ_j − θ_0)² (PIP, DIP) — its change ΔV_f < 0 is the energy the springs return;
+    the change ΔE of the whole mechanical energy (kinetic, springs, straps) and the energy
+    dissipated ∫D dt (dampers), so that W_δ + W_β = ΔE + ∫D dt (``balance_residual``).
+    ``positive_work``: ∫ max(τ_i ω_i, 0) dt — the work a motor does when it drives; a servo whose
+    gear train is back-driven by the springs (τ ω < 0) counted as drawing nothing. Peak powers:
+    ``peak_abs_power`` max Σ|P_i| (every motor draws |τω|) and ``peak_positive_power``
+    max Σ max(P_i, 0) over the extension strokes."""
+    idx = system.indices(list(finger.joints))
+    Vf = 0.5 * finger.stiffness * np.sum((run.q[:, idx] - finger.rest) ** 2, axis=1)
+    strokes = []
+    P = run.power
+    Ppos = np.maximum(P, 0.0)
+    for sl in _strokes(run.phase, -1):
+        t = run.t[sl]
+        if len(t) < 3:
+            continue
+        W = [float(np.trapezoid(P[sl, i], t)) for i in range(P.shape[1])]
+        Wp = [float(np.trapezoid(Ppos[sl, i], t)) for i in range(P.shape[1])]
+        dE = float(run.energy[sl][-1] - run.energy[sl][0]) if run.energy is not None else float("nan")
+        Dd = float(np.trapezoid(run.dissipation[sl], t)) if run.dissipation is not None else float("nan")
+        strokes.append({"t_start": float(t[0]), "t_end": float(t[-1]),
+                        "motor_work": {**dict(zip(MOTORS, W)), "total": float(sum(W))},
+                        "positive_work": {**dict(zip(MOTORS, Wp)), "total": float(sum(Wp))},
+                        "finger_spring_energy_change": float(Vf[sl][-1] - Vf[sl][0]),
+                        "mechanical_energy_change": dE, "dissipated": Dd,
+                        "balance_residual": float(sum(W) - dE - Dd)})
+    k = run.phase == -1
+    none = {m: None for m in (*MOTORS, "total")}
+    if not np.any(k):
+        return {"strokes": strokes, "peak_abs_power": dict(none), "peak_positive_power": dict(none)}
+    return {"strokes": strokes,
+            "peak_abs_power": {**{m: float(np.max(np.abs(P[k, i]))) for i, m in enumerate(MOTORS)},
+                               "total": float(np.max(np.abs(P[k]).sum(axis=1)))},
+            "peak_positive_power": {**{m: float(np.max(Ppos[k, i])) for i, m in enumerate(MOTORS)},
+                                    "total": float(np.max(Ppos[k].sum(axis=1)))}}
 
 
 def strap_peaks(run: Run, system: System) -> dict:
@@ -177,35 +231,71 @@ class ExoFingDynamics:
         sens = {}
         one = replace(self.motion, cycles=self.settings.sensitivity_cycles)
         for f in self.settings.damping_scales:
-            r = strap if f == 1.0 else \
-                self.simulate(sysm, damping_scale=f, motion=one, rigid_system=rsys,
+            r = self.simulate(rsys, rigid=True, damping_scale=f, motion=one,
                               duration=None if dur is None else min(dur, one.duration))
             sens[f"{f:g}"] = {"pip_dip_damping": f * self.finger.damping, **peaks(r)}
         design = self.link_design_numbers()
+        explain = self._torque_explanation(sysm, rsys, strap, rigid)
         rep = self._report(sysm, rsys, {"strapped": masses, "rigid_attachment": rmasses}, strap, rigid, qs, sens,
-                           design)
+                           design, explain)
         series = {"exofing_dynamics": self._series(strap, rigid, qs, sysm)}
         figures = [lambda out: self._fig_torque(out, strap, rigid, qs), lambda out: self._fig_power(out, strap, rigid),
                    lambda out: self._fig_straps(out, strap, sysm)]
         return ClosedLoopResult(rep, series, figures, self._lines(rep), units=UNITS)
 
+    def _torque_explanation(self, sysm, rsys, strap: Run, rigid: Run) -> dict:
+        """The strapped run's peak motor torque split into its sources at the peak instant (the
+        rigid attachment's shares, :func:`peak_decomposition`, plus the straps' share = strapped
+        − rigid torque at that instant), and the quasi-static peak's dependence on the
+        reconstructed geometry (:func:`reconstruction_sensitivity`, one flexion)."""
+        i, k = np.unravel_index(int(np.argmax(np.abs(strap.motor))), strap.motor.shape)[::-1]
+        k = int(np.argmin(np.abs(rigid.t - strap.t[k]))) if len(rigid.t) else k
+        dec = peak_decomposition(self.dynamics(rsys, rigid=True), rigid, k, self.motion)
+        ks = int(np.argmin(np.abs(strap.t - rigid.t[k])))
+        dec["straps"] = {m: float(strap.motor[ks, j] - rigid.motor[k, j]) for j, m in enumerate(MOTORS)}
+        dec["strapped_motor"] = {m: float(strap.motor[ks, j]) for j, m in enumerate(MOTORS)}
+        dec["peak_motor"] = MOTORS[int(i)]
+        geo = reconstruction_sensitivity(rsys, replace(self.motion, cycles=1), self.finger,
+                                         seed_peak=SEED["peak_motor_torque_Nm"])
+        return {"decomposition_at_peak": dec, "geometry_sensitivity": geo}
+
     # ------------------------------------------------------------------ report
-    def _report(self, sysm, rsys, masses, strap, rigid, qs, sens, design) -> dict:
+    def _report(self, sysm, rsys, masses, strap, rigid, qs, sens, design, explain) -> dict:
         p_strap, p_rigid, p_qs = peaks(strap), peaks(rigid), peaks(qs)
         m, st, fj = self.motion, self.straps, self.finger
+        ext = extension_energy(strap, sysm, fj)
+        geo = explain["geometry_sensitivity"]
+        model_peak = max(p_strap["peak_motor_torque"].values())
         seed_cmp = {
-            "peak_motor_torque_ratio": max(p_strap["peak_motor_torque"].values()) / SEED["peak_motor_torque_Nm"],
-            "peak_flexion_power_ratio": {k: p_strap["peak_motor_power"]["flexion"][k] / SEED["peak_motor_power_W"][k]
-                                         for k in ("delta", "beta", "total")},
-            "peak_extension_total_power_ratio": p_strap["peak_motor_power"]["extension"]["total"]
-            / SEED["peak_total_power_extension_W"]}
+            "peak_motor_torque": {
+                "model": model_peak, "seed": SEED["peak_motor_torque_Nm"], "unit": "N·m",
+                "ratio": model_peak / SEED["peak_motor_torque_Nm"], "met": False,
+                "quasi_static_nominal_geometry": geo["nominal"]["peak_motor_torque"]["max"],
+                "decomposition_at_peak": explain["decomposition_at_peak"],
+                "geometry_sensitivity": geo,
+                "explanation": "the peak is the finger springs' torque through the linkage (inertia, damping and "
+                               "straps are a few per cent); the quasi-static peak depends on the reconstructed "
+                               "geometry the seed does not print, and geometries that still reproduce the seed's "
+                               "kinematics within its reading tolerances give the range in geometry_sensitivity."
+                               "extremes, including one with the seed's value (seed_match)"},
+            "peak_flexion_power": {
+                "model": p_strap["peak_motor_power"]["flexion"], "seed": SEED["peak_motor_power_W"], "unit": "W",
+                "ratio": {k: p_strap["peak_motor_power"]["flexion"][k] / SEED["peak_motor_power_W"][k]
+                          for k in ("delta", "beta", "total")}},
+            "peak_extension_power": {
+                "model_abs": p_strap["peak_motor_power"]["extension"]["total"],
+                "model_positive_work": ext["peak_positive_power"]["total"],
+                "seed": SEED["peak_total_power_extension_W"], "unit": "W",
+                "ratio_abs": p_strap["peak_motor_power"]["extension"]["total"] / SEED["peak_total_power_extension_W"],
+                "ratio_positive_work": ext["peak_positive_power"]["total"] / SEED["peak_total_power_extension_W"],
+                "energy_balance": ext}}
         return {
             "kind": "exofing_dynamics",
             **p_strap,
             "straps": strap_peaks(strap, sysm),
             "rigid_attachment": {**p_rigid, "interface_loops": strap_peaks(rigid, rsys)},
             "quasi_static": {"seed_motion": p_qs, "link_design": design},
-            "finger_damping_sensitivity": sens,
+            "finger_damping_sensitivity": {"model": "rigid_attachment", **sens},
             "seed": SEED, "seed_comparison": seed_cmp,
             "energy": {"max_constraint_residual": float(np.max(strap.residual)),
                        "dissipated_J": float(np.trapezoid(strap.dissipation, strap.t)),
@@ -254,9 +344,41 @@ class ExoFingDynamics:
             + (f"; link design (quasi-static, fingers {min(ld['sizes']):g}-{max(ld['sizes']):g} of nominal): nominal "
                f"{ld['nominal_peak_motor_torque']:.3g} N·m, optimized {ld['optimized_peak_motor_torque']:.3g} N·m"
                if ld else "")
-            + "; PIP/DIP damping ×" + ", ×".join(
+            + "; PIP/DIP damping (rigid attachment) ×" + ", ×".join(
                 f"{k}: {max(v['peak_motor_torque'].values()):.3g} N·m / {v['peak_motor_power']['flexion']['total']:.3g} W"
-                for k, v in sens.items()) + "."]
+                for k, v in sens.items() if k != "model") + "."]
+        sc = r["seed_comparison"]
+        pt, pe = sc["peak_motor_torque"], sc["peak_extension_power"]
+        dec, geo = pt["decomposition_at_peak"], pt["geometry_sensitivity"]
+        mo = dec["peak_motor"]
+        ex = geo["extremes"]
+        rng = [ex[k]["peak_motor_torque"]["max"] if ex[k]["peak_motor_torque"] else float("nan")
+               for k in ("lowest", "highest")]
+        line = (f"Peak torque {pt['model']:.3g} N·m (motor {mo}, t = {dec['t']:.3f} s) = PIP spring "
+                f"{dec['pip_spring'][mo]:+.3g} + DIP spring {dec['dip_spring'][mo]:+.3g} + inertia "
+                f"{dec['inertia'][mo]:+.3g} + PIP/DIP damping {dec['pip_damping'][mo] + dec['dip_damping'][mo]:+.2g} "
+                f"+ straps {dec['straps'][mo]:+.3g} N·m (gravity, not modelled, would add "
+                f"{dec['gravity_if_in_plane'][mo]:+.2g} N·m palm down); quasi-static peak "
+                f"{geo['nominal']['peak_motor_torque']['max']:.3g} N·m changes by "
+                f"{1e-3 * geo['values']['l_EA2']['dpeak_dvalue']:.3g} N·m per mm of the reconstructed E-A2; over "
+                f"geometries that keep the seed's kinematics within its reading tolerances it spans "
+                f"{rng[0]:.3g}-{rng[1]:.3g} N·m")
+        sm = geo["seed_match"]
+        if sm:
+            d = {k: sm["values"][k] - geo["values"][k]["nominal"] for k in sm["values"]}
+            line += (f"; the seed's {pt['seed']:g} N·m with E-A2 {1e3 * d['l_EA2']:+.2f} mm, A2-A1 "
+                     f"{1e3 * d['l_A2A1']:+.2f} mm, h {1e3 * d['h_guide']:+.2f} mm, angles φ "
+                     f"{np.degrees(d['phi_EA2']):+.2f}°, ψ {np.degrees(d['psi_B0']):+.2f}°, ζ "
+                     f"{np.degrees(d['zeta_motor2']):+.2f}°, γ {np.degrees(d['gamma_guide']):+.2f}° (toggle "
+                     f"{np.degrees(sm['targets']['toggle_delta']):.2f}°)")
+        eb = pe["energy_balance"]["strokes"]
+        if eb:
+            e0 = eb[0]
+            line += (f". Extension stroke: finger springs return {-1e3 * e0['finger_spring_energy_change']:.3g} mJ, "
+                     f"motor work δ {1e3 * e0['motor_work']['delta']:+.3g} mJ, β {1e3 * e0['motor_work']['beta']:+.3g} "
+                     f"mJ, dissipated {1e3 * e0['dissipated']:.3g} mJ; peak power Σ|P| {pe['model_abs']:.3g} W, "
+                     f"positive work only {pe['model_positive_work']:.3g} W (seed ≈ {pe['seed']:g} W measured)")
+        lines.append(line + ".")
         return lines
 
     def _series(self, strap: Run, rigid: Run, qs: Run, sysm: System) -> dict:

@@ -36,36 +36,51 @@ class GrowingSine:
 
 @dataclass(frozen=True)
 class Chirp:
-    """amplitude A; frequencies f0 → f1 [Hz] over ``duration`` T [s]; ``kind`` linear|logarithmic."""
+    """A sin(φ(t)): amplitude A [rad | N·m] > 0; frequencies f0 → f1 [Hz] (0 ≤ f0 < f1; f0 > 0
+    for a logarithmic sweep) over ``duration`` T [s]; ``kind`` "linear" or "logarithmic"
+    ("log" is the same).
+
+        linear:       φ = 2π (f0 t + (f1 − f0) t² / (2T)),            f(t) = f0 + (f1 − f0) t / T
+        logarithmic:  φ = 2π f0 T / L (exp(t L / T) − 1), L = ln(f1/f0),  f(t) = f0 (f1/f0)^(t/T)
+
+    The one chirp of the project: excitation segments, identification recordings and the
+    closed-loop bandwidth experiments (:mod:`exo_opt.control.bandwidth`) all use it."""
 
     amplitude: float
-    f0: float
-    f1: float
-    duration: float
+    f0: float = 1.0
+    f1: float = 100.0
+    duration: float = 10.0
     kind: str = "linear"
 
     def __post_init__(self):
-        if self.kind not in ("linear", "logarithmic"):
-            raise ProblemError(f"chirp kind '{self.kind}' invalid; valid: linear, logarithmic")
-        if self.f0 <= 0 and self.kind == "logarithmic":
-            raise ProblemError("a logarithmic chirp needs f0 > 0")
+        if self.kind not in ("linear", "logarithmic", "log"):
+            raise ProblemError(f"chirp kind '{self.kind}' invalid; valid: linear, logarithmic (or log)")
+        if self.kind == "log":
+            object.__setattr__(self, "kind", "logarithmic")
+        if self.kind == "logarithmic" and not self.f0 > 0:
+            raise ProblemError(f"a logarithmic chirp needs f0 > 0 (0 < f0 < f1 [Hz]), got f0 = {self.f0}")
+        if not (0 <= self.f0 < self.f1) or not self.duration > 0 or not self.amplitude > 0:
+            raise ProblemError(f"chirp needs 0 < f0 < f1 [Hz] (f0 = 0 allowed when linear), duration > 0 s and "
+                               f"amplitude > 0; got f0 = {self.f0}, f1 = {self.f1}, duration = {self.duration}, "
+                               f"amplitude = {self.amplitude}")
 
     def phase(self, t):
+        """Phase φ(t) = 2π ∫₀ᵗ f dt [rad] at time t [s]."""
         t = np.asarray(t, dtype=float)
-        T = self.duration
-        if self.kind == "linear":
-            return 2 * np.pi * (self.f0 * t + (self.f1 - self.f0) * t ** 2 / (2 * T))
-        k = (self.f1 / self.f0) ** (1 / T)
-        return 2 * np.pi * self.f0 * (k ** t - 1) / np.log(k) if k != 1 else 2 * np.pi * self.f0 * t
+        if self.kind == "logarithmic":
+            L = np.log(self.f1 / self.f0)
+            return 2 * np.pi * self.f0 * self.duration / L * (np.exp(t * L / self.duration) - 1.0)
+        return 2 * np.pi * (self.f0 * t + (self.f1 - self.f0) * t ** 2 / (2 * self.duration))
 
     def frequency(self, t):
-        """Instantaneous frequency [Hz]."""
+        """Instantaneous frequency f(t) [Hz]."""
         t = np.asarray(t, dtype=float)
-        if self.kind == "linear":
-            return self.f0 + (self.f1 - self.f0) * t / self.duration
-        return self.f0 * (self.f1 / self.f0) ** (t / self.duration)
+        if self.kind == "logarithmic":
+            return self.f0 * (self.f1 / self.f0) ** (t / self.duration)
+        return self.f0 + (self.f1 - self.f0) * t / self.duration
 
     def __call__(self, t):
+        """A sin(φ(t))."""
         return self.amplitude * np.sin(self.phase(t))
 
 

@@ -234,7 +234,8 @@ class FingerControl:
 
     def _bandwidth(self, plant: FingerPlant, report: dict, lines: list, progress: bool = True):
         """Locked-joint SEA chirps (exo_opt.control.finger_bandwidth); returns the Bode figure."""
-        from exo_opt.control.bandwidth import Chirp, plot_bode
+        from exo_opt.control.bandwidth import plot_bode
+        from exo_opt.signals.excitation import Chirp
         from exo_opt.control.finger_bandwidth import SEED_BANDWIDTH_MIN_HZ, SEED_FIT_PERCENT, finger_sea_bandwidth
 
         where = f"{self.path}: [bandwidth]"
