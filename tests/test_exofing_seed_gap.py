@@ -145,3 +145,33 @@ def test_extension_returns_the_spring_energy_and_the_motors_trade_power(rigid_ru
     assert st["positive_work"]["beta"] < 0.05 * abs(W["beta"])
     assert 3.0 < e["peak_abs_power"]["total"] < 3.5
     assert 1.4 < e["peak_positive_power"]["total"] < 1.8
+
+
+def test_periodic_cycles_copied_only_when_the_state_returns():
+    """Two short open-close cycles of the strapped model, the second copied from the first
+    (``periodic`` = 1) and integrated (a tolerance of 10⁻³⁰ that no state meets): the check
+    reports the state back at its start after the rest (< 1 error scale), and both runs agree
+    at the integrator's tolerance (rtol 10⁻³ here, to keep the test short): within 1.5 % of the
+    peak sample by sample (the step history differs in the second cycle; 0.23 % at the problem
+    file's rtol 10⁻⁴) and 0.1 % in the peak torque."""
+    from exo_opt.data import bundled
+    from exo_opt.dynamics.exofing import Straps, closed_start, strapped_guess
+
+    rs = System.from_urdf(URDF / "exofing.urdf")
+    s = System.from_urdf(bundled("dynamics_models/exofing_strapped.urdf"))
+    apply_materials(s, Materials())
+    dyn = ConstrainedDynamics(s, Straps().closures(s), FingerJoints().elements(), MOTORS)
+    short = OpenCloseCycles(tuple(np.radians([54.0, 19.4])), tuple(np.radians([50.0, 16.0])), 1.2, blend=0.02,
+                            dwell=0.05, cycles=2, lead_in=0.02)
+    g = strapped_guess(rs, s, closed_start(rs, short))
+    fast = dict(dt=5e-3, rtol=1e-3, atol=1e-6, interface=Straps().loops, q_guess=g)
+    copied = simulate(dyn, short, periodic=1.0, **fast)
+    full = simulate(dyn, short, periodic=1e-30, **fast)
+    per = copied.stats["periodicity"]
+    assert per["later_cycles"].startswith("copied") and per["max_state_change_over_tolerance"] < 1.0
+    assert full.stats["periodicity"]["later_cycles"].startswith("integrated")
+    assert np.array_equal(full.t, copied.t) and full.t[-1] > short.lead_in + 2 * (short.stroke + short.dwell) - 5e-3
+    scale = np.max(np.abs(full.motor))
+    assert np.max(np.abs(full.motor - copied.motor)) < 1.5e-2 * scale
+    assert np.max(np.abs(full.motor - copied.motor)) > 0.0                 # the second cycle was integrated
+    assert np.max(np.abs(full.motor[:, 0])) == pytest.approx(np.max(np.abs(copied.motor[:, 0])), rel=1e-3)

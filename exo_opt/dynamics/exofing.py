@@ -219,7 +219,7 @@ def loop_rows(system: System, q: np.ndarray, loops) -> dict:
 
 def simulate(dyn: ConstrainedDynamics, motion: OpenCloseCycles, dt: float = 2e-3, method: str = "BDF",
              rtol: float = 1e-4, atol: float = 1e-7, duration: float | None = None, interface=(),
-             q_guess: np.ndarray | None = None) -> Run:
+             q_guess: np.ndarray | None = None, periodic: float | None = None) -> Run:
     """Run the closed-chain dynamics along the prescribed motion, sampled every ``dt`` [s].
 
     With free coordinates left (compliant closures), ``scipy`` ``solve_ivp`` integrates from
@@ -229,7 +229,15 @@ def simulate(dyn: ConstrainedDynamics, motion: OpenCloseCycles, dt: float = 2e-3
     prescribed inputs, 0 DOF) the motion is kinematic: q(t) closes the loops at q*(t),
     v = T v* (tangent map), and the KKT system gives accelerations and forces. ``interface``:
     loops whose rows are reported as deflections in both cases; q_guess: starting guess of the
-    start configuration (default: the rigid closure of ``dyn.system`` at the motion's start)."""
+    start configuration (default: the rigid closure of ``dyn.system`` at the motion's start).
+
+    ``periodic`` (integrated runs of several :class:`OpenCloseCycles`): the first cycle is
+    integrated, sampled also at the times of the later cycles shifted back by whole cycles
+    (period 2 (stroke + dwell)); if the state y at the end of that cycle equals the state at
+    the start of its first stroke to within ``periodic`` times the integrator's error scale,
+    |Δy_i| ≤ periodic (atol + rtol |y_i|) for every i, the later cycles are those samples (the
+    motion is periodic and the system has come back to rest); otherwise they are integrated.
+    ``stats["periodicity"]`` reports the check."""
     sysm = dyn.system
     n = sysm.nq
     T = motion.duration if duration is None else float(duration)
@@ -270,23 +278,56 @@ def simulate(dyn: ConstrainedDynamics, motion: OpenCloseCycles, dt: float = 2e-3
             stats["jacobians"] += 1
             return J
 
-        edges = [0.0] + [b for b in motion.breakpoints() if b < T] + [T]
-        y = np.concatenate([q0, np.zeros(n)])
-        ts, ys = [], []
-        for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
-            if b - a < 1e-12:
-                continue
-            last = k == len(edges) - 2
-            inside = t_eval[(t_eval >= a) & ((t_eval <= b) if last else (t_eval < b))]
-            sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=np.unique(np.concatenate([inside, [b]])),
-                            rtol=rtol, atol=atol, jac=jac if method in ("Radau", "BDF") else None)
-            if not sol.success:
-                raise ProblemError(f"dynamics integration failed at t = {a:.4f} s: {sol.message}")
-            y = sol.y[:, -1]
-            keep = np.isin(sol.t, inside)
-            ts.append(sol.t[keep])
-            ys.append(sol.y[:, keep])
-        sol = type("Sol", (), {"t": np.concatenate(ts), "y": np.concatenate(ys, axis=1)})
+        def integrate(y, t_from, t_to, times):
+            """States at ``times`` (sorted, in [t_from, t_to]) and at t_to, integrating piecewise
+            between the breakpoints of the motion."""
+            edges = [t_from] + [b for b in motion.breakpoints() if t_from < b < t_to] + [t_to]
+            ts, ys = [], []
+            for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+                if b - a < 1e-12:
+                    continue
+                last = k == len(edges) - 2
+                inside = times[(times >= a) & ((times <= b) if last else (times < b))]
+                sol = solve_ivp(rhs, (a, b), y, method=method, t_eval=np.unique(np.concatenate([inside, [b]])),
+                                rtol=rtol, atol=atol, jac=jac if method in ("Radau", "BDF") else None)
+                if not sol.success:
+                    raise ProblemError(f"dynamics integration failed at t = {a:.4f} s: {sol.message}")
+                y = sol.y[:, -1]
+                keep = np.isin(sol.t, inside)
+                ts.append(sol.t[keep])
+                ys.append(sol.y[:, keep])
+            return np.concatenate(ts), np.concatenate(ys, axis=1), y
+
+        y0 = np.concatenate([q0, np.zeros(n)])
+        period = 2.0 * (motion.stroke + motion.dwell) if isinstance(motion, OpenCloseCycles) else None
+        T1 = motion.lead_in + period if period else T
+        if periodic and period and T > T1 + 1e-12:
+            # one cycle, sampled also at the phase-equivalent times of the later cycles
+            t_eval = t_eval[t_eval <= T + 1e-12]
+            later = t_eval[t_eval > T1]
+            src = motion.lead_in + np.mod(later - motion.lead_in, period)
+            times = np.unique(np.concatenate([t_eval[t_eval <= T1], src, [motion.lead_in]]))
+            first = t_eval[t_eval <= T1]
+            tt, yy, y1 = integrate(y0, 0.0, T1, times)
+            ref = yy[:, int(np.argmin(np.abs(tt - motion.lead_in)))]
+            gap = np.abs(y1 - ref) / (atol + rtol * np.abs(ref))
+            stats["periodicity"] = {"cycle_s": period, "max_state_change_over_tolerance": float(np.max(gap)),
+                                    "max_position_change": float(np.max(np.abs(y1[:n] - ref[:n]))),
+                                    "max_speed_at_cycle_end": float(np.max(np.abs(y1[n:])))}
+            if np.max(gap) <= periodic:
+                pos = {float(t): j for j, t in enumerate(tt)}
+                cols = [pos[float(t)] for t in first] + [int(np.argmin(np.abs(tt - x))) for x in src]
+                stats["periodicity"]["later_cycles"] = "copied from the first (periodic within the tolerance)"
+                sol = type("Sol", (), {"t": t_eval[:len(cols)], "y": yy[:, cols]})
+            else:
+                stats["periodicity"]["later_cycles"] = "integrated (not periodic within the tolerance)"
+                t2, y2, _ = integrate(y1, T1, T, t_eval[t_eval > T1])
+                keep = np.isin(tt, first)
+                sol = type("Sol", (), {"t": np.concatenate([tt[keep], t2]),
+                                       "y": np.concatenate([yy[:, keep], y2], axis=1)})
+        else:
+            tt, yy, _ = integrate(y0, 0.0, T, t_eval)
+            sol = type("Sol", (), {"t": tt, "y": yy})
     Y = sol.y.T
     motor, energy, diss, res = [], [], [], []
     force = {k: [] for k in interface}

@@ -44,7 +44,7 @@ MOTION_KEYS = {"start", "end", "speed", "blend", "dwell", "lead_in", "cycles"}
 MAT_KEYS = {"pla_density", "bar_width", "bar_thickness", "motor2_mass", "tissue_density", "phalanx_diameters"}
 STRAP_KEYS = {"stiffness", "damping", "width"}
 FINGER_KEYS = {"stiffness", "damping", "rest"}
-SIM_KEYS = {"dt", "method", "rtol", "atol", "baumgarte", "damping_scales", "sensitivity_cycles"}
+SIM_KEYS = {"dt", "method", "rtol", "atol", "baumgarte", "damping_scales", "sensitivity_cycles", "periodic_tolerance"}
 METHODS = ("BDF", "Radau", "LSODA")
 MOTORS = ("delta", "beta")
 RIGID_INTERFACE = ("e_loop", "c_prism")   # the rigid model's finger-device closures
@@ -59,7 +59,9 @@ UNITS = {"peak_motor_torque": "N·m", "peak_motor_power": "W", "deflection_trans
 class SimulationSettings:
     """dt: sampling of the reported series [s]; method: ``solve_ivp`` method; rtol, atol;
     baumgarte: α [1/s]; damping_scales: factors on the PIP/DIP damping for the sensitivity;
-    sensitivity_cycles: cycles simulated for each factor other than 1 (×1 is the main run)."""
+    sensitivity_cycles: cycles simulated for each factor (rigid attachment); periodic_tolerance:
+    the strapped run's later cycles are copied from the first when its state comes back to the
+    start within this many integrator error scales (``exofing.simulate``, ``periodic``; 0: off)."""
 
     dt: float = 2e-3
     method: str = "BDF"
@@ -68,6 +70,7 @@ class SimulationSettings:
     baumgarte: float = 200.0
     damping_scales: tuple = (0.1, 1.0, 10.0)
     sensitivity_cycles: int = 1
+    periodic_tolerance: float = 0.0
 
 
 def peaks(run: Run) -> dict:
@@ -203,7 +206,8 @@ class ExoFingDynamics:
             rs = rigid_system or self.system(rigid=True)[0]
             guess = strapped_guess(rs, system, closed_start(rs, motion))
         return simulate(self.dynamics(system, rigid, damping_scale), motion, s.dt, s.method, s.rtol,
-                        s.atol, duration, interface=RIGID_INTERFACE if rigid else self.straps.loops, q_guess=guess)
+                        s.atol, duration, interface=RIGID_INTERFACE if rigid else self.straps.loops, q_guess=guess,
+                        periodic=s.periodic_tolerance or None)
 
     def link_design_numbers(self) -> dict | None:
         """Nominal and optimized quasi-static peaks of the link-design problem [N·m]."""
@@ -480,7 +484,8 @@ def load(path: Path, table: dict) -> ExoFingDynamics:
                                   number(si, "rtol", where, dsim.rtol, positive=True),
                                   number(si, "atol", where, dsim.atol, positive=True),
                                   number(si, "baumgarte", where, dsim.baumgarte, unit="1/s", positive=True),
-                                  scales, cyc)
+                                  scales, cyc,
+                                  number(si, "periodic_tolerance", where, dsim.periodic_tolerance, nonnegative=True))
     ld = table.get("link_design", "exofing_link_design.toml")
     link_design = resolve_relative(path, ld) if ld else None
     if link_design is not None and not link_design.exists():
