@@ -162,7 +162,9 @@ def test_seed_power_reproduced_peak_torque_missed(rigid):
     would not). The peak torque does NOT reproduce the seed's ≈ 1.2 N·m: the model gives
     1.73 N·m (rigid) — quasi-static 1.66 N·m — because the geometry values the seed does not
     print were reconstructed from its kinematics, not its torques, and the peak sits 0.5° from
-    the reconstructed four-bar-1 toggle; this pins what the model gives."""
+    the reconstructed four-bar-1 toggle; this pins what the model gives (the explanation with
+    numbers — shares of the peak, its sensitivity to the reconstructed geometry, a geometry
+    within the seed's kinematic readings that gives 1.2 N·m — is tests/test_exofing_seed_gap.py)."""
     from exo_opt.dynamics.exofing_problem import peaks
 
     dyn = ConstrainedDynamics(rigid, {}, FingerJoints().elements(), MOTORS)

@@ -11,14 +11,18 @@ Problem file keys (quantities may carry units: ``"54deg"``, ``"1000N/mm"``, ``"5
     [materials]   pla_density, bar_width, bar_thickness, motor2_mass, tissue_density, phalanx_diameters
     [straps]      stiffness, damping, width
     [finger]      stiffness, damping, rest          (PIP and DIP)
-    [simulation]  dt, method, rtol, atol, baumgarte, damping_scales, sensitivity_cycles
+    [simulation]  dt, method, rtol, atol, baumgarte, damping_scales, sensitivity_cycles, periodic_tolerance
 
 Runs (:mod:`exo_opt.dynamics.exofing`): the strapped model over all cycles; the rigid
 attachment (straps replaced by the loop constraints of the model file) over the same motion;
-the quasi-static rigid model (no inertia, no damping) on the same samples; the strapped model
-with the PIP/DIP damping scaled by each of ``damping_scales`` (``sensitivity_cycles`` cycles);
-the link-design problem's nominal and optimized quasi-static peaks. Writes DIR/result.json
-(SI, ``units`` map), DIR/exofing_dynamics.csv and figures.
+the quasi-static rigid model (no inertia, no damping) on the same samples; the rigid
+attachment with the PIP/DIP damping scaled by each of ``damping_scales`` (``sensitivity_cycles``
+cycles); the link-design problem's nominal and optimized quasi-static peaks. ``seed_comparison``
+holds each seed number beside the model's and the numbers that explain the difference: the
+peak torque split into its sources at the peak instant and its sensitivity to the reconstructed
+geometry (:mod:`exo_opt.dynamics.exofing_geometry`), the extension strokes' energy balance
+(:func:`extension_energy`). Writes DIR/result.json (SI, ``units`` map),
+DIR/exofing_dynamics.csv and figures.
 """
 
 from __future__ import annotations
@@ -52,7 +56,8 @@ UNITS = {"peak_motor_torque": "N·m", "peak_motor_power": "W", "deflection_trans
          "deflection_rotation": "rad", "force_translation": "N", "force_rotation": "N·m", "time": "s",
          "mass": "kg", "stiffness_translation": "N/m", "damping_translation": "N·s/m",
          "stiffness_rotation": "N·m/rad", "damping_rotation": "N·m·s/rad", "density": "kg/m³", "length": "m",
-         "angle": "rad", "speed": "rad/s", "energy": "J"}
+         "angle": "rad", "speed": "rad/s", "energy": "J", "work": "J", "power": "W", "torque": "N·m",
+         "dpeak_dvalue": "N·m/m | N·m/rad"}
 
 
 @dataclass(frozen=True)
