@@ -71,7 +71,7 @@ def test_reconstructed_geometry_leaves_the_peak_torque_open(sensitivity):
     """The seed's kinematic statements (C at start and end ±2.5 mm, toggle 34 ± 0.5°) hold for
     the model and pin five combinations of the nine reconstructed values, but leave φ, h and γ
     free; the quasi-static peak changes by ≈ 2.1 N·m per mm of E-A2, and geometries that still
-    meet every kinematic statement give 0.78 N·m to 7.7 N·m — one gives the seed's 1.2 N·m with
+    meet every kinematic statement give 0.30 N·m to 7.7 N·m — one gives the seed's 1.2 N·m with
     changes of at most 0.2 mm and 0.7°."""
     _, r = sensitivity
     for k, t in r["targets"].items():
@@ -85,6 +85,9 @@ def test_reconstructed_geometry_leaves_the_peak_torque_open(sensitivity):
     lo, hi = r["extremes"]["lowest"], r["extremes"]["highest"]
     assert 0.5 < lo["peak_motor_torque"]["max"] < 1.0
     assert 4.0 < hi["peak_motor_torque"]["max"] < 12.0
+    lo_range, hi_range = r["peak_range_within_tolerance"]
+    assert 0.2 < lo_range < 0.5 and hi_range == pytest.approx(hi["peak_motor_torque"]["max"])
+    assert all(p["within_tolerance"] for pts in r["paths"].values() for p in pts)
     for ext in (lo, hi):
         for k, (y, tol) in TARGETS.items():
             assert abs(ext["targets"][k] - y) <= tol * (1 + 1e-6)

@@ -180,7 +180,9 @@ def reconstruction_sensitivity(system: System, motion: OpenCloseCycles, joints: 
     of the peak over the geometries that still agree with the seed's kinematics (module
     docstring). ``seed_match``: when the lowest geometry's peak is below ``seed_peak`` [N·m], the
     geometry on the way to it (p₀ + s Δp_lowest, s by bisection) whose peak equals it.
-    ``system`` is edited and restored to its nominal geometry. SI throughout."""
+    ``paths``: the peak at 7 evenly spaced fractions of the way from the reconstruction to each
+    extreme geometry; ``peak_range_within_tolerance``: the lowest and highest peak [N·m] among all
+    evaluated geometries whose kinematics are within the tolerances. ``system`` is edited and restored to its nominal geometry. SI throughout."""
     from scipy.optimize import linprog
 
     geo = ExoFingGeometry(system)
@@ -212,6 +214,21 @@ def reconstruction_sensitivity(system: System, motion: OpenCloseCycles, joints: 
             dp = lp.x if lp.success else np.zeros(len(names))
             extremes[label] = _verified(geo, motion, joints, samples, names, dp, sy, ys, lp.success,
                                         float(base.peak["max"] + g @ dp))
+        paths = {}
+        for label, ext in extremes.items():
+            if ext["peak_motor_torque"] is None:
+                continue
+            dp = {n: ext["values"][n] - geo.nominal[n] for n in names}
+            pts = []
+            for f in np.linspace(0.0, 1.0, 7):
+                ev = evaluate(geo, motion, joints, samples, {n: geo.nominal[n] + f * dp[n] for n in names})
+                y = np.array([ev.targets[n] for n in tnames])
+                pts.append({"fraction": float(f), "peak_motor_torque": ev.peak["max"],
+                            "within_tolerance": bool(np.all(np.abs(y - ys) <= sy * (1 + 1e-6)))})
+            paths[label] = pts
+        ok = [p["peak_motor_torque"] for pts in paths.values() for p in pts if p["within_tolerance"]]
+        ok += [e["peak_motor_torque"]["max"] for e in extremes.values() if e["peak_motor_torque"] is not None]
+        peak_range = [float(min(ok)), float(max(ok))]
         match = _seed_match(geo, motion, joints, samples, names, extremes["lowest"], base.peak["max"], seed_peak, sy, ys)
     finally:
         geo.apply()
@@ -225,7 +242,8 @@ def reconstruction_sensitivity(system: System, motion: OpenCloseCycles, joints: 
         "pinned_combinations": int(np.sum(sv > 1.0)),
         "nominal": {"peak_motor_torque": base.peak, "posture": base.posture},
         "peak_std_linear": float(np.sqrt(g @ cov @ g)),
-        "extremes": extremes, "seed_match": match, "samples": samples}
+        "extremes": extremes, "paths": paths, "peak_range_within_tolerance": peak_range, "seed_match": match,
+        "samples": samples}
 
 
 def _verified(geo, motion, joints, samples, names, dp, sy, ys, ok, linear) -> dict:

@@ -249,7 +249,7 @@ class ExoFingDynamics:
                            design, explain)
         series = {"exofing_dynamics": self._series(strap, rigid, qs, sysm)}
         figures = [lambda out: self._fig_torque(out, strap, rigid, qs), lambda out: self._fig_power(out, strap, rigid),
-                   lambda out: self._fig_straps(out, strap, sysm)]
+                   lambda out: self._fig_straps(out, strap, sysm), lambda out: self._fig_seed_gap(out, rep)]
         return ClosedLoopResult(rep, series, figures, self._lines(rep), units=UNITS)
 
     def _torque_explanation(self, sysm, rsys, strap: Run, rigid: Run) -> dict:
@@ -361,8 +361,7 @@ class ExoFingDynamics:
         dec, geo = pt["decomposition_at_peak"], pt["geometry_sensitivity"]
         mo = dec["peak_motor"]
         ex = geo["extremes"]
-        rng = [ex[k]["peak_motor_torque"]["max"] if ex[k]["peak_motor_torque"] else float("nan")
-               for k in ("lowest", "highest")]
+        rng = geo["peak_range_within_tolerance"]
         line = (f"Peak torque {pt['model']:.3g} N·m (motor {mo}, t = {dec['t']:.3f} s) = PIP spring "
                 f"{dec['pip_spring'][mo]:+.3g} + DIP spring {dec['dip_spring'][mo]:+.3g} + inertia "
                 f"{dec['inertia'][mo]:+.3g} + PIP/DIP damping {dec['pip_damping'][mo] + dec['dip_damping'][mo]:+.2g} "
@@ -417,6 +416,42 @@ class ExoFingDynamics:
             strap.t, rigid.t, rigid.power[:, i]))], "W") for i, (k, m) in enumerate(zip((1, 2), MOTORS))]
         panels.append(("total", [("|P1| + |P2|", np.abs(P).sum(axis=1)), ("P1 + P2", P.sum(axis=1))], "W"))
         return plot_panels(out / "motor_powers.png", strap.t, panels, "ExoFing motor power (cf. seed Figs. 10-11, 14b)")
+
+    def _fig_seed_gap(self, out, rep):
+        """Peak torque along the way to the extreme geometries that keep the seed's kinematics,
+        and the shares of the peak."""
+        from exo_opt.io import savefig_atomic
+        from exo_opt.model.plots import plt
+
+        pt = rep["seed_comparison"]["peak_motor_torque"]
+        geo, dec = pt["geometry_sensitivity"], pt["decomposition_at_peak"]
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
+        for label, pts in geo["paths"].items():
+            f = np.array([p["fraction"] for p in pts])
+            a1.plot(f, [p["peak_motor_torque"] for p in pts], "o-", label=f"toward the {label}-peak geometry")
+        a1.axhline(pt["seed"], color="k", ls="--", lw=1, label=f"seed ≈ {pt['seed']:g} N·m")
+        a1.axhline(pt["model"], color="tab:red", ls=":", lw=1, label=f"model (strapped) {pt['model']:.2f} N·m")
+        if geo["seed_match"]:
+            a1.plot([geo["seed_match"]["scale_of_lowest"]], [geo["seed_match"]["peak_motor_torque"]["max"]], "k*",
+                    ms=10, label="seed match")
+        a1.set_xlabel("fraction of the way from the reconstructed geometry [-]")
+        a1.set_ylabel("quasi-static peak motor torque [N m]")
+        a1.set_title("geometries within the seed's kinematic readings", fontsize=8)
+        a1.grid(alpha=0.3)
+        a1.legend(fontsize=7)
+        mo = dec["peak_motor"]
+        names = ["pip_spring", "dip_spring", "inertia", "pip_damping", "dip_damping", "straps"]
+        a2.bar(range(len(names)), [dec[n][mo] for n in names])
+        a2.set_xticks(range(len(names)), [n.replace("_", " ") for n in names], fontsize=7, rotation=20)
+        a2.set_ylabel(f"share of motor {mo} peak torque [N m]")
+        a2.set_title(f"peak {dec['strapped_motor'][mo]:.2f} N m at t = {dec['t']:.3f} s", fontsize=8)
+        a2.grid(alpha=0.3, axis="y")
+        fig.suptitle("ExoFing peak motor torque against the seed's 1.2 N m", fontsize=9)
+        fig.tight_layout()
+        path = out / "peak_torque_explanation.png"
+        savefig_atomic(fig, path, dpi=110)
+        plt.close(fig)
+        return path
 
     def _fig_straps(self, out, strap, sysm):
         panels = []
