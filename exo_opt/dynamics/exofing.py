@@ -382,6 +382,9 @@ def peak_decomposition(dyn: ConstrainedDynamics, run: Run, k: int, motion: OpenC
     Tᵀ g(q) with world gravity ``gravity`` [m/s²] in the model plane (palm down by default:
     +y toward the palm) — the model has none, so it is not in the sum."""
     sysm, model = dyn.system, dyn.system.model
+    if dyn.compliant or dyn.n_rigid != sysm.nq:
+        raise ProblemError("peak_decomposition needs a 0-DOF model (rigid loops and prescribed inputs fix every "
+                           f"coordinate); {sysm.path} has compliant loops or free coordinates")
     q, v = run.q[k], run.v[k]
     st = dyn.evaluate(q, v, motion(run.t[k]))
     T = ClosureSolver(sysm, independent=list(dyn.prescribed)).tangent_map(q)
