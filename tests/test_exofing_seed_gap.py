@@ -178,3 +178,17 @@ def test_periodic_cycles_copied_only_when_the_state_returns():
     assert np.max(np.abs(full.motor - copied.motor)) < 1.5e-2 * scale
     assert np.max(np.abs(full.motor - copied.motor)) > 0.0                 # the second cycle was integrated
     assert np.max(np.abs(full.motor[:, 0])) == pytest.approx(np.max(np.abs(copied.motor[:, 0])), rel=1e-3)
+
+
+def test_flexion_stores_what_the_extension_returns(rigid_run):
+    """The flexion stroke's balance is the mirror of the extension's: the finger springs store
+    the energy the extension returns (same magnitude within 1 %), the net motor work is positive,
+    and motor 2 drives while motor 1 brakes."""
+    dyn, run = rigid_run
+    fl = extension_energy(run, dyn.system, FingerJoints(), phase=1)["strokes"][0]
+    ex = extension_energy(run, dyn.system, FingerJoints())["strokes"][0]
+    assert fl["finger_spring_energy_change"] == pytest.approx(-ex["finger_spring_energy_change"], rel=0.01)
+    assert fl["finger_spring_energy_change"] > 0.05
+    assert fl["motor_work"]["total"] == pytest.approx(fl["finger_spring_energy_change"], rel=0.05)
+    assert fl["motor_work"]["beta"] > 0.3 and fl["motor_work"]["delta"] < -0.3
+    assert abs(fl["balance_residual"]) < 0.01 * abs(fl["motor_work"]["beta"])

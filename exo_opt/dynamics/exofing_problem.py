@@ -114,9 +114,9 @@ def _strokes(phase: np.ndarray, which: int) -> list[slice]:
     return [slice(int(a), int(b) + 1) for a, b in zip(starts, ends)]
 
 
-def extension_energy(run: Run, system: System, finger: FingerJoints) -> dict:
-    """Mechanical energy balance of each extension (opening) stroke [J] and the back-driven
-    servo view of its power [W].
+def extension_energy(run: Run, system: System, finger: FingerJoints, phase: int = -1) -> dict:
+    """Mechanical energy balance of each extension (opening, ``phase`` −1; +1: flexion) stroke
+    [J] and the back-driven servo view of its power [W].
 
     Over a stroke [t_a, t_b]: motor work W_i = ∫ τ_i ω_i dt per motor; finger-spring energy
     V_f = Σ_j ½ k (θ_j − θ_0)² (PIP, DIP) — its change ΔV_f < 0 is the energy the springs return;
@@ -125,13 +125,13 @@ def extension_energy(run: Run, system: System, finger: FingerJoints) -> dict:
     ``positive_work``: ∫ max(τ_i ω_i, 0) dt — the work a motor does when it drives; a servo whose
     gear train is back-driven by the springs (τ ω < 0) counted as drawing nothing. Peak powers:
     ``peak_abs_power`` max Σ|P_i| (every motor draws |τω|) and ``peak_positive_power``
-    max Σ max(P_i, 0) over the extension strokes."""
+    max Σ max(P_i, 0) over the strokes."""
     idx = system.indices(list(finger.joints))
     Vf = 0.5 * finger.stiffness * np.sum((run.q[:, idx] - finger.rest) ** 2, axis=1)
     strokes = []
     P = run.power
     Ppos = np.maximum(P, 0.0)
-    for sl in _strokes(run.phase, -1):
+    for sl in _strokes(run.phase, phase):
         t = run.t[sl]
         if len(t) < 3:
             continue
@@ -145,7 +145,7 @@ def extension_energy(run: Run, system: System, finger: FingerJoints) -> dict:
                         "finger_spring_energy_change": float(Vf[sl][-1] - Vf[sl][0]),
                         "mechanical_energy_change": dE, "dissipated": Dd,
                         "balance_residual": float(sum(W) - dE - Dd)})
-    k = run.phase == -1
+    k = run.phase == phase
     none = {m: None for m in (*MOTORS, "total")}
     if not np.any(k):
         return {"strokes": strokes, "peak_abs_power": dict(none), "peak_positive_power": dict(none)}
@@ -273,6 +273,7 @@ class ExoFingDynamics:
         p_strap, p_rigid, p_qs = peaks(strap), peaks(rigid), peaks(qs)
         m, st, fj = self.motion, self.straps, self.finger
         ext = extension_energy(strap, sysm, fj)
+        flex = extension_energy(strap, sysm, fj, phase=1)
         geo = explain["geometry_sensitivity"]
         model_peak = max(p_strap["peak_motor_torque"].values())
         seed_cmp = {
@@ -297,7 +298,14 @@ class ExoFingDynamics:
                 "seed": SEED["peak_total_power_extension_W"], "unit": "W",
                 "ratio_abs": p_strap["peak_motor_power"]["extension"]["total"] / SEED["peak_total_power_extension_W"],
                 "ratio_positive_work": ext["peak_positive_power"]["total"] / SEED["peak_total_power_extension_W"],
-                "energy_balance": ext}}
+                "energy_balance": ext,
+                "energy_balance_flexion": flex,
+                "flexion_model_positive_work": flex["peak_positive_power"]["total"],
+                "explanation": "the finger springs are elastic: flexion and extension are mirror images (the "
+                               "springs store in flexion what they return in extension, one motor drives while "
+                               "the other brakes), so no mechanical power view gives the measured 3.5 W in "
+                               "flexion and about 1 W in extension; |tau omega| matches the flexion, positive "
+                               "work alone neither; the seed gives no servo electrical model"}}
         return {
             "kind": "exofing_dynamics",
             **p_strap,
@@ -385,7 +393,9 @@ class ExoFingDynamics:
             line += (f". Extension stroke: finger springs return {-1e3 * e0['finger_spring_energy_change']:.3g} mJ, "
                      f"motor work δ {1e3 * e0['motor_work']['delta']:+.3g} mJ, β {1e3 * e0['motor_work']['beta']:+.3g} "
                      f"mJ, dissipated {1e3 * e0['dissipated']:.3g} mJ; peak power Σ|P| {pe['model_abs']:.3g} W, "
-                     f"positive work only {pe['model_positive_work']:.3g} W (seed ≈ {pe['seed']:g} W measured)")
+                     f"positive work only {pe['model_positive_work']:.3g} W (seed ≈ {pe['seed']:g} W measured; in flexion "
+                     f"positive work only {pe['flexion_model_positive_work']:.3g} W against the seed's 3.5 W: the "
+                     f"model's strokes are mirror images, the measured asymmetry is not in it)")
         lines.append(line + ".")
         return lines
 
