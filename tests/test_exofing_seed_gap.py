@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_opt.dynamics.constrained import ConstrainedDynamics, JointSpringDamper
+from exo_opt.dynamics.constrained import ConstrainedDynamics
 from exo_opt.dynamics.exofing import FingerJoints, Materials, apply_materials, peak_decomposition, simulate
 from exo_opt.dynamics.exofing_geometry import TARGETS, ExoFingGeometry, evaluate, reconstruction_sensitivity
 from exo_opt.dynamics.exofing_problem import extension_energy

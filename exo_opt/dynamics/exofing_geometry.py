@@ -44,7 +44,6 @@ import pinocchio as pin
 from exo_opt.dynamics.exofing import FingerJoints, quasi_static
 from exo_opt.dynamics.motion import OpenCloseCycles
 from exo_opt.errors import ClosureDidNotConverge, ExoOptError
-from exo_opt.model.closure import ClosureSolver
 from exo_opt.model.system import System
 
 DEG = np.pi / 180.0

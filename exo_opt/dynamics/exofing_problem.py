@@ -368,7 +368,6 @@ class ExoFingDynamics:
         pt, pe = sc["peak_motor_torque"], sc["peak_extension_power"]
         dec, geo = pt["decomposition_at_peak"], pt["geometry_sensitivity"]
         mo = dec["peak_motor"]
-        ex = geo["extremes"]
         rng = geo["peak_range_within_tolerance"]
         line = (f"Peak torque {pt['model']:.3g} N·m (motor {mo}, t = {dec['t']:.3f} s) = PIP spring "
                 f"{dec['pip_spring'][mo]:+.3g} + DIP spring {dec['dip_spring'][mo]:+.3g} + inertia "
