@@ -197,10 +197,12 @@ def run_folder(path, what: str = "output folder"):
 
     Yields the folder (a :class:`~pathlib.Path`) to write into as usual. Raises
     :class:`OutputError` before any work if the folder is unusable (see
-    :func:`check_output_dir`) or another run holds its lock.
+    :func:`check_output_dir`) or another run holds its lock. A folder this call created
+    is removed again when the run leaves it empty (e.g. a problem file rejected).
     """
     check_output_dir(path, what)
     root = Path(path)
+    created = not root.exists()
     root.mkdir(parents=True, exist_ok=True)
     fd = os.open(root, os.O_RDONLY | os.O_DIRECTORY)
     try:
@@ -228,6 +230,11 @@ def run_folder(path, what: str = "output folder"):
             run.cleanup()
     finally:
         os.close(fd)  # releases the lock
+        if created:   # a run that wrote nothing leaves no empty folder it made
+            try:
+                root.rmdir()
+            except OSError:
+                pass
 
 
 def staged_path(final: Path, suffix: str) -> Path | None:

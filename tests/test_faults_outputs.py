@@ -188,8 +188,8 @@ def test_sigterm_during_a_run_removes_staged_and_temporary_files(tmp_path):
     assert p.stdout.readline().strip() == "writing"
     p.send_signal(signal.SIGTERM)
     assert p.wait(30) == 143
-    assert list(out.iterdir()) == []
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["run"]  # no .rec.csv.* temp file
+    assert not out.exists()                   # the run made the folder and left it empty
+    assert sorted(x.name for x in tmp_path.iterdir()) == []  # no .rec.csv.* temp file
 
 
 def test_typed_outcome_after_the_result_keeps_it(tmp_path):
@@ -207,3 +207,16 @@ def test_typed_outcome_after_the_result_keeps_it(tmp_path):
                 Path(tmp).write_text("x")
             raise ExoOptError("bad data before any result")
     assert sorted(p.name for p in out.iterdir()) == ["result.json"]
+
+
+def test_rejected_problem_leaves_no_folder_it_created(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('kind = "no_such_kind"\n')
+    out = tmp_path / "new" / "out"
+    code, stdout, err = cli(["closed-loop", str(bad), "--out", str(out), "--no-progress"], capsys)
+    assert code == 2 and "no_such_kind" in err and stdout == ""
+    assert not out.exists()
+    kept = tmp_path / "kept"     # a folder that existed before the run stays
+    kept.mkdir()
+    code, _, _ = cli(["closed-loop", str(bad), "--out", str(kept), "--no-progress"], capsys)
+    assert code == 2 and kept.is_dir()
