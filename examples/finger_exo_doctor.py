@@ -6,8 +6,9 @@ two loops, PD-tracking a multi-sine, with 2 mN·m·s/rad viscous friction hidden
 1 mN·m passive torque on exo_pip; torque noise 0.2 mN·m), diagnoses it with
 problems/finger_exo_diagnosis.toml and writes OUT_DIR/doctor/diagnosis.json and figures.
 
-``python examples/finger_exo_doctor.py each`` instead hides each joint effect alone (seed 2,
-same motion and noise) and prints what the doctor names for it.
+``python examples/finger_exo_doctor.py each`` instead diagnoses the clean recording and then
+hides each joint effect alone (seed 2, same motion and noise) and prints what the doctor
+names for it.
 """
 
 from __future__ import annotations
@@ -51,6 +52,10 @@ def record(out_dir: str | Path, seed: int = 2) -> Path:
 def each() -> None:
     from exo_opt import effects as fx
 
+    problem, rec = simulate({})
+    d = problem.diagnose(rec, problem.model([]), seed=0)
+    print(f"hidden nothing -> {[(e['joint'], e['name'], e['parameters']) for e in d.effects()]} [{d.verdict}]",
+          flush=True)
     for joint, effect in [("exo_mcp", fx.create("viscous_friction", coefficient=2e-3)),
                           ("exo_pip", fx.create("torque_offset", torque=1e-3)),
                           ("exo_pip", fx.create("actuator_inertia", inertia=1e-5)),

@@ -18,7 +18,8 @@ change). It solves the weighted MAP problem
 with σ_c the channel's noise floor and the effect priors centred on "off" (IPOPT,
 Gauss–Newton Hessian). Every fit is then evaluated with the plant's *exact* simulation at
 the full sample rate: residuals e_c = y_c − ŷ_c, weighted RSS χ² = Σ (e_c/σ_c)², effective
-sample count (AR(1), :func:`exo_opt.signals.residuals.effective_samples`) and BIC with it.
+sample count (AR(1) at the plant's ``residual_spacing``, 1 for white sensor noise,
+:func:`exo_opt.signals.residuals.effective_samples`) and BIC with it.
 
 **Standard errors** come from the engine's identifiability analysis at the solution
 (Gauss–Newton covariance with the prior, scaled by the residual variance), inflated by
@@ -413,7 +414,7 @@ class Fitter:
         sim = self.plant.simulate(self.rec, effs, nominal=nom)
         res = {c: self.rec[c] - sim[c] for c in self.plant.channels}
         chi2 = float(sum(np.sum((res[c] / self.sigma[c]) ** 2) for c in res))
-        n_eff = float(sum(rs.effective_samples(res[c]) for c in res))
+        n_eff = float(sum(rs.effective_samples(res[c], self.plant.residual_spacing) for c in res))
         n = int(sum(r.size for r in res.values()))
         return Fit(names, vals, {}, {}, res, chi2, n, n_eff, len(act))
 
@@ -451,7 +452,7 @@ class Fitter:
         # residual variance after the step that adds the candidate: the noise left once it is
         # allowed, inflated by N/N_eff for autocorrelation, never below the noise floor
         ru = r1.reshape(len(chans), -1)[:, cp.uniform]
-        n_eff = sum(rs.effective_samples(x) for x in ru)
+        n_eff = sum(rs.effective_samples(x, self.plant.residual_spacing / self.decimate) for x in ru)
         c = max(float(np.mean(ru ** 2)) * ru.size / max(n_eff, 1.0), 1.0)
         return max(float(r0 @ r0 - r1 @ r1), 0.0) / c, len(cand)
 

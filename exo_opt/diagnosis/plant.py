@@ -103,6 +103,15 @@ class Plant:
     def signals(self, rec: Recording) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
+    channel_noise: dict[str, float] | None = None
+    """Optional: the white-noise σ of recorded channels the plant knows better than the MAD
+    of their third differences can tell [channel units] — e.g. a channel passed through a
+    low-pass by the plant's conditioning, σ_f = g·σ_raw (:func:`exo_opt.diagnosis.search.noise_floor`)."""
+    residual_spacing: float = 1.0
+    """Samples one independent residual sample spans (1: white sensor noise); a channel
+    low-pass filtered with white-noise variance ratio g² has 1/g². The workflow counts
+    effective samples (BIC, standard errors, scores) and held-out χ² with it."""
+
     input_units: dict[str, str] = {}
     unmeasured_noise = None
     """Optional: ``unmeasured_noise(sigma) -> {signal: σ}`` names signals the plant can predict

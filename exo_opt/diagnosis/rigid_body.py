@@ -16,8 +16,17 @@ accelerations always from the filtered velocities; the rest band of each joint (
 the direction of Coulomb friction is undefined) is 3 × the white noise of the filtered
 velocity, σ_v·√(2 f_c Δt) with σ_v the raw velocity's (recorded, or differenced positions;
 MAD of third differences), unless the problem states ``rest_velocity``; ``trim_periods`` / cut-off seconds are cut
-from both ends (filter transients). The recorded torques are *not* filtered: their noise
-floor is the workflow's σ (MAD of third differences).
+from both ends (filter transients). The recorded torques go through the same low-pass
+(parallel filtering, ``[settings] filter_torque = true``, the default): the model evaluated
+on filtered kinematics then meets a torque without the content above the cut-off that it
+cannot represent (the kinks a stick-slip or a controller puts into the torque at each
+velocity reversal). The residual's noise is then filtered white noise: σ_f = g σ with σ the
+raw channel's white noise (MAD of third differences) and g² = Σ h_k² the filter's
+white-noise variance ratio (≈ 2 f_c Δt), correlated over 1/g² samples; the plant gives σ_f
+as the channel's noise floor and 1/g² as its ``residual_spacing``, with which the workflow
+counts effective samples (BIC, standard errors, scores) and held-out χ².
+``filter_torque = false`` keeps the raw torque, whose noise floor is the MAD of its third
+differences.
 
 **Per joint.** Joint-level effects (stage ``joint_torque``, and the reused ``time_delay``)
 change only their own joint's torque, so each tested joint is one :class:`JointPlant`
@@ -123,7 +132,10 @@ class JointPlant(Plant):
     rest_velocity: |q̇| at or below it is rest [rad/s] (the direction of friction is then
     undefined: static friction takes any value in ±F_c, modelled as 0, exact and smooth
     alike); velocity_scale: v_s of the smooth Coulomb sign [rad/s] (None: rest_velocity/10);
-    max_delay: largest delay the smooth part represents [s].
+    max_delay: largest delay the smooth part represents [s]; torque_noise: σ of the torque
+    channel's white noise when it was low-pass filtered [N·m] (None: the workflow estimates
+    it from the channel); residual_spacing: samples per independent residual sample (1/g²
+    of that low-pass; 1 unfiltered).
     """
 
     joint: str
@@ -133,6 +145,8 @@ class JointPlant(Plant):
     velocity_scale: float | None = None
     max_delay: float = 0.05
     unit: str = "N m"
+    torque_noise: float | None = None
+    residual_spacing: float = 1.0
 
     stages = ("timing", "joint_torque")
     noisy_inputs: list = field(default_factory=list)
@@ -141,6 +155,10 @@ class JointPlant(Plant):
         self.name = f"rigid_body:{self.joint}"
         self.channel_units = {self.torque: self.unit}
         self.signal_labels = {"input": f"{self.joint} position", "load": f"{self.joint} rigid-body torque"}
+
+    @property
+    def channel_noise(self):
+        return None if self.torque_noise is None else {self.torque: float(self.torque_noise)}
 
     @property
     def inputs(self):

@@ -21,6 +21,7 @@ Problem file (TOML, SI units)::
     rest_velocity = 1e-3                 # optional: |q̇| below it is rest [rad/s] (default: from the noise)
     velocity_scale = 1e-4                # optional: v_s of the smooth Coulomb sign [rad/s] (default: rest/10)
     max_delay = 0.05                     # largest delay the fit represents [s]
+    filter_torque = true                 # the torque through the kinematics' low-pass (false: raw torque)
     # ... and any DiagnosisSettings / FitSettings field
 
 Several ``--data`` files are merged on their time column (identical stamps required). The
@@ -50,7 +51,8 @@ from exo_opt.diagnosis.search import Diagnosis, DiagnosisSettings, Workflow
 from exo_opt.errors import DataError, ProblemError, UnknownName
 from exo_opt.config import unit_label
 from exo_opt.diagnosis.rigid_body_figures import word
-from exo_opt.signals.conditioning import lowpass
+from exo_opt.signals.conditioning import lowpass, lowpass_noise_gain
+from exo_opt.signals import residuals as rs
 
 VOCABULARY = {"viscous_friction": "viscous_friction", "coulomb_friction": "joint_coulomb_friction",
               "torque_offset": "torque_offset", "actuator_inertia": "actuator_inertia", "time_delay": "time_delay"}
@@ -69,7 +71,12 @@ class RigidBodySettings:
     Coulomb sign [rad/s] (None: rest_velocity/10); max_delay [s]; min_motion:
     smallest joint range worth testing [rad | m]; min_levels: fewer distinct torque values
     means quantized; saturation: largest share of samples allowed at one extreme value;
-    flat_ratio: a channel whose std is below this × the model's predicted std is flat."""
+    flat_ratio: a channel whose std is below this × the model's predicted std is flat;
+    filter_torque: pass the recorded torque through the same zero-phase low-pass as the
+    kinematics (parallel filtering: τ_f = H[τ] is compared with the model evaluated on
+    H-filtered kinematics; the noise floor becomes that of the filtered residual, σ_f = g σ,
+    g² = Σ h_k², and the residual's samples are counted as 1/g² per independent one).
+    False: the raw torque (what the recording carries above the cut-off stays in the residual)."""
 
     nominal: str = "trusted"
     rest_velocity: float | None = None
@@ -79,6 +86,7 @@ class RigidBodySettings:
     min_levels: int = 64
     saturation: float = 0.05
     flat_ratio: float = 0.1
+    filter_torque: bool = True
     conditioning: Conditioning = field(default_factory=Conditioning)
     workflow: DiagnosisSettings = field(default_factory=DiagnosisSettings)
 
@@ -98,8 +106,10 @@ def settings_from_table(table: dict, where: str) -> RigidBodySettings:
         wf = workflow_settings(table, where)
     except UnknownName as e:
         raise UnknownName("key", e.name, sorted(set(e.valid) | rb | cond), where=f"{where} [settings]") from None
+    if not isinstance(kw.get("filter_torque", True), bool):
+        raise ProblemError(f"{where} [settings]: 'filter_torque' must be true or false, got {kw['filter_torque']!r}")
     for k, v in {**kw, **ck}.items():
-        if k != "nominal" and (isinstance(v, bool) or not isinstance(v, (int, float))):
+        if k not in ("nominal", "filter_torque") and (isinstance(v, bool) or not isinstance(v, (int, float))):
             raise ProblemError(f"{where} [settings]: '{k}' must be a number, got {v!r}")
     return RigidBodySettings(**kw, conditioning=Conditioning(**ck), workflow=wf)
 
@@ -211,7 +221,6 @@ class RigidBodyProblem:
         V = np.column_stack([lowpass(cols[cv[j]], 1.0 / dt, fc) if j in cv else np.gradient(Qf[:, i], dt)
                              for i, j in enumerate(self.joints)])
         A = np.gradient(V, dt, axis=0)
-        from exo_opt.signals import residuals as rs
 
         rest = {}
         for i, j in enumerate(self.joints):
@@ -231,13 +240,24 @@ class RigidBodyProblem:
             vs = self.settings.velocity_scale or 0.1 * rest[j]
             direction[j] = (lowpass(unit.joint_torque(moving, None), 1.0 / dt, fc),
                             lowpass(unit.joint_torque(moving, None, smooth=True, velocity_scale=vs), 1.0 / dt, fc))
+        # parallel filtering: the torque through the same low-pass as the kinematics, so the
+        # model on filtered kinematics meets a torque without content above f_c; its white
+        # noise becomes σ_f = g σ (g² = Σ h_k²), correlated over 1/g² samples
+        gain2 = lowpass_noise_gain(1.0 / dt, fc) if self.settings.filter_torque else 1.0
+        torque, noise = {}, {}
+        for j in self.joints:
+            y = cols[ct[j]]
+            s_raw = rs.noise_floor_differences(y, order=3)
+            s_raw = float(s_raw) if s_raw > 0 else max(float(np.std(np.diff(y))) / np.sqrt(2), 1e-12)
+            torque[j] = lowpass(y, 1.0 / dt, fc) if self.settings.filter_torque else y
+            noise[j] = {"raw": s_raw, "filtered": s_raw * float(np.sqrt(gain2))}
         trim = int(np.ceil(self.settings.conditioning.trim_periods / fc / dt))
         sl = slice(trim, n - trim) if n > 4 * trim + 16 else slice(0, n)
         tau = model.inverse_dynamics(Qf[sl], V[sl], A[sl])
         out = {"t": t[sl]}
         for i, j in enumerate(self.joints):
             out[cp[j]] = cols[cp[j]][sl]
-            out[ct[j]] = cols[ct[j]][sl]
+            out[ct[j]] = torque[j][sl]
             out[velocity_column(j)] = V[sl, i]
             out[acceleration_column(j)] = A[sl, i]
             out[rigid_column(j)] = tau[:, i]
@@ -249,8 +269,15 @@ class RigidBodyProblem:
                 "velocity": {j: ("recorded, filtered" if j in cv else "differentiated from filtered position")
                              for j in self.joints},
                 "acceleration": "differentiated from the filtered velocity", "rest_velocity": rest,
-                "coulomb_direction": "sign of the moving velocity through the same low-pass"}
+                "coulomb_direction": "sign of the moving velocity through the same low-pass",
+                "torque": "recorded, through the same low-pass" if self.settings.filter_torque else "recorded, unfiltered",
+                "torque_noise": noise, "noise_gain_squared": gain2, "residual_spacing": 1.0 / gain2}
         info["levels"] = {j: int(np.unique(raw[ct[j]]).size) for j in self.joints}
+        info["saturation"] = {}
+        for j in self.joints:  # on the raw channel: a filtered one never repeats its extremes
+            y = raw[ct[j]]
+            info["saturation"][j] = max((float(np.mean(np.abs(y - v) <= 1e-12 * max(1.0, abs(v)))), float(v))
+                                        for v in (y.max(), y.min()))
         return Recording(out, rec.source, {"conditioning": info}), info
 
     def untestable(self, rec: Recording, joint: str, info: dict, model: RigidBodyModel) -> str | None:
@@ -266,8 +293,9 @@ class RigidBodyProblem:
         levels = info.get("levels", {}).get(joint, np.unique(y).size)
         if levels < S.min_levels:
             return f"torque channel quantized to {levels} levels (needs at least {S.min_levels})"
-        for v in (y.max(), y.min()):
-            share = float(np.mean(np.abs(y - v) <= 1e-12 * max(1.0, abs(v))))
+        extremes = [info["saturation"][joint]] if joint in info.get("saturation", {}) else [
+            (float(np.mean(np.abs(y - v) <= 1e-12 * max(1.0, abs(v)))), float(v)) for v in (y.max(), y.min())]
+        for share, v in extremes:
             if share > S.saturation:
                 return f"torque channel saturated: {100 * share:.0f} % of samples at {v:.4g} N·m"
         if np.std(y) < S.flat_ratio * np.std(yr):
@@ -322,11 +350,18 @@ class RigidBodyProblem:
                 "rms_refit": {j: float(rms_r[i]) for i, j in enumerate(self.joints) if fit[i]},
                 "min_pseudo_inertia_eigenvalue": float(np.min(ident.min_eigenvalues()))}
 
-    def plant(self, joint: str, model: RigidBodyModel, rest_velocity: dict | None = None) -> JointPlant:
+    def plant(self, joint: str, model: RigidBodyModel, rest_velocity: dict | None = None,
+              info: dict | None = None) -> JointPlant:
+        """The joint's plant; ``info`` (what :meth:`condition` did) gives the noise floor of
+        a filtered torque channel and its residual spacing."""
         rest = self.settings.rest_velocity or (rest_velocity or {}).get(joint, 1e-3)
+        info = info or {}
+        filtered = info.get("residual_spacing", 1.0) > 1.0
+        noise = info.get("torque_noise", {}).get(joint, {}).get("filtered") if filtered else None
         return JointPlant(joint, self.columns["position"][joint], self.columns["torque"][joint], rest_velocity=rest,
                           velocity_scale=self.settings.velocity_scale, max_delay=self.settings.max_delay,
-                          unit="N" if model.prismatic[joint] else "N m")
+                          unit="N" if model.prismatic[joint] else "N m", torque_noise=noise,
+                          residual_spacing=float(info.get("residual_spacing", 1.0)) if filtered else 1.0)
 
     def effect_names(self) -> list[str]:
         return [VOCABULARY.get(c, c) for c in (self.candidates or list(VOCABULARY))]
@@ -347,7 +382,7 @@ class RigidBodyProblem:
     def _diagnose_joints(self, crec, info, model, settings, progress) -> list[JointResult]:
         results = []
         for j in self.joints:
-            plant = self.plant(j, model, info.get("rest_velocity"))
+            plant = self.plant(j, model, info.get("rest_velocity"), info)
             why = self.untestable(crec, j, info, model) if len(crec) >= 16 else "recording too short"
             if why:
                 results.append(JointResult(j, plant, None, why))
@@ -438,7 +473,10 @@ class RigidBodyDiagnosis:
             "rms_before": {r.joint: r.diagnosis.nominal.rms()[r.plant.torque] for r in tested},
             "rms_after": {r.joint: r.diagnosis.final.rms()[r.plant.torque] for r in tested},
             "noise_floor": {r.joint: r.diagnosis.sigma[r.plant.torque] for r in tested},
-            "noise_floor_method": "MAD of third differences of each recorded torque channel",
+            "noise_floor_method": ("MAD of third differences of each recorded torque channel × g, g² = Σ h_k² "
+                                   "the white-noise variance ratio of the low-pass the torque went through"
+                                   if self.conditioning.get("residual_spacing", 1.0) > 1.0 else
+                                   "MAD of third differences of each recorded torque channel"),
             "untested": untested,
             "ambiguous": [{"joint": r.joint, "effects": [word(e), word(c)], "delta_bic": v}
                           for r in tested for e, c, v in r.diagnosis.ambiguous],

@@ -19,7 +19,8 @@ out-of-sample evidence, remove again, iterate to the noise floor.
    start, and a start at the effect's typical magnitude); the best by BIC (effective samples) must pass every test in :class:`Evidence`:
    BIC falls by ``bic_margin``; the blocked held-out χ² (``folds`` contiguous test blocks,
    trained on the rest with a gap) falls by ``heldout_margin`` in total and in at least half
-   the folds; a 95 % interval (inflated for autocorrelation) excludes "off"; the estimate is
+   the folds (χ² divided by the plant's ``residual_spacing``, i.e. counted in independent
+   samples, as the sensitivity of step 3 is); a 95 % interval (inflated for autocorrelation) excludes "off"; the estimate is
    physically plausible (inside the bounds, not pinned to a bound); block-bootstrap refits
    stay on the same side of "off" (``bootstrap`` moving-block resamples); the effect's
    signature amplitude falls below ``signature_gone`` σ or by a factor ``signature_drop``.
@@ -184,9 +185,12 @@ def noise_floor(plant: Plant, rec: Recording, nominal: np.ndarray | None = None)
     propagated through the nominal model (central differences of the exact simulation; at
     the free nominal parameters ``nominal``, default the model file's):
     σ_c² = σ_y,c² + mean_k Σ_i (∂ŷ_c,k/∂u_i,k)² σ_u,i².
+    A plant that knows a channel's σ_y (``plant.channel_noise``, e.g. a channel its
+    conditioning low-pass filtered, whose third differences no longer show the noise) gives it.
     """
 
-    out = {c: _channel_noise(rec[c]) ** 2 for c in plant.channels}
+    known = getattr(plant, "channel_noise", None) or {}
+    out = {c: (known[c] if c in known else _channel_noise(rec[c])) ** 2 for c in plant.channels}
     for u in plant.noisy_inputs:
         su = _channel_noise(rec[u])
         h = max(1e-6, 1e-3 * su)
@@ -271,7 +275,7 @@ class Workflow:
             fn = self.fitter.fit(new.names, new.theta, train=train, evaluate=False)
             cb = self.fitter.heldout_chi2(fb.theta, base.names, test_full)
             cn = self.fitter.heldout_chi2(fn.theta, new.names, test_full)
-            gains.append(cb - cn)
+            gains.append((cb - cn) / max(self.plant.residual_spacing, 1.0))  # in independent samples
         return float(np.sum(gains)), int(np.sum(np.array(gains) > 0))
 
     def _bootstrap(self, new: Fit, name: str) -> tuple[float, float]:
@@ -587,8 +591,9 @@ class Workflow:
         sim_on = self.plant.simulate(self.rec, base.effects() + [eff], nominal=base.nominal_vector(self.plant))
         chans = self.plant.channels
         delta = {c: (sim_on[c] - (self.rec[c] - base.residuals[c])) / self.sigma[c] for c in chans}
+        per = max(self.plant.residual_spacing, 1.0)  # χ² in independent samples
         if not self.plant.nominal_defaults():
-            return float(sum(np.sum(v ** 2) for v in delta.values()))
+            return float(sum(np.sum(v ** 2) for v in delta.values())) / per
         f = self.fitter
         cp = f.copy(base.names)
         d = np.concatenate([cp.weights * delta[c][cp.rows] for c in chans])
@@ -596,7 +601,7 @@ class Workflow:
         th = np.array([base.theta[k] for k in names])
         J = f._weighted_jacobian(base.names, th)[:, :len(self.plant.nominal_defaults())]
         d = d - J @ np.linalg.lstsq(J, d, rcond=None)[0]
-        return float(d @ d) * len(self.rec) / cp.n
+        return float(d @ d) * len(self.rec) / cp.n / per
 
     def _backward(self, current: Fit, newest: list[str], evidence: dict, history: list) -> Fit:
         S = self.settings

@@ -96,6 +96,21 @@ def lowpass(x: np.ndarray, fs: float, cutoff: float, order: int = 4) -> np.ndarr
     return scipy.signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)
 
 
+def lowpass_noise_gain(fs: float, cutoff: float, order: int = 4) -> float:
+    """White-noise variance ratio g² = σ²_out / σ²_in = Σ_k h_k² of :func:`lowpass` (zero-phase
+    Butterworth, forward-backward), h its impulse response (Σ_k h_k = 1).
+
+    For an ideal low-pass g² = 2 f_c / f_s; the forward-backward Butterworth (power gain
+    |H(f)|⁴ = (1 + (f/f_c)^(2·order))⁻²) is close to it. Filtered white noise of σ_in has
+    σ_out = g σ_in and decorrelates over 1/g² samples. Computed from the impulse response
+    at the centre of a zero series 40 cut-off periods long (no border effects)."""
+    n = int(max(1025, 2 * int(20 * fs / cutoff) + 1))
+    x = np.zeros(n)
+    x[n // 2] = 1.0
+    h = lowpass(x, fs, cutoff, order)
+    return float(np.sum(h ** 2))
+
+
 def differentiate(x: np.ndarray, t: np.ndarray) -> np.ndarray:
     """dx/dt by second-order central differences on the time stamps t [s] (first axis)."""
     return np.gradient(np.asarray(x, dtype=float), np.asarray(t, dtype=float), axis=0, edge_order=2)

@@ -80,11 +80,23 @@ def ar1_coefficient(r: np.ndarray) -> float:
     return float(np.clip(autocorrelation(r, 1)[1], -0.999, 0.999))
 
 
-def effective_samples(r: np.ndarray) -> float:
+def effective_samples(r: np.ndarray, spacing: float = 1.0) -> float:
     """Effective number of independent samples for an AR(1)-like residual:
-    N_eff = N (1 − ρ₁) / (1 + ρ₁)."""
-    rho = max(ar1_coefficient(r), 0.0)
-    return float(len(r) * (1 - rho) / (1 + rho))
+    N_eff = (N / m) (1 − ρ_m) / (1 + ρ_m), ρ_m the autocorrelation at lag round(m).
+
+    m = ``spacing`` ≥ 1 is the number of samples one independent noise sample spans
+    (1: white sensor noise, the AR(1) formula with ρ₁). A channel passed through a low-pass
+    whose white-noise variance ratio is g² = Σ h_k² carries noise that decorrelates over
+    m = 1/g² samples (for an ideal low-pass of cut-off f_c: 1/(2 f_c Δt)); counting at that
+    lag keeps N_eff = N g² for filtered white noise, where the lag-1 formula would give a
+    small fraction of it."""
+    m = max(float(spacing), 1.0)
+    lag = max(int(round(m)), 1)
+    r = np.asarray(r, dtype=float)
+    if lag >= len(r):
+        return 1.0
+    rho = float(np.clip(autocorrelation(r, lag)[lag], 0.0, 0.999)) if lag > 1 else max(ar1_coefficient(r), 0.0)
+    return float(len(r) / m * (1 - rho) / (1 + rho))
 
 
 @dataclass
