@@ -120,6 +120,16 @@ def direction_column(joint: str, smooth: bool = False) -> str:
     return f"{joint}:coulomb_direction" + (":smooth" if smooth else "")
 
 
+def rest_column(joint: str) -> str:
+    return f"{joint}:at_rest"
+
+
+def soft_clip(x, limit):
+    """Smooth clip of x to ±limit: limit·u/(1 + u⁸)^(1/8), u = x/limit (CasADi or numpy)."""
+    u = x / limit
+    return limit * u / (1 + u ** 8) ** 0.125
+
+
 @dataclass
 class JointPlant(Plant):
     """One joint's torque channel of a rigid-body model (plant contract, :mod:`.plant`).
@@ -176,6 +186,20 @@ class JointPlant(Plant):
                 d.upper = min(d.upper, self.max_delay)
         return out
 
+    def _static(self, rec, idx, fc, moving, others, smooth=False):
+        """Static friction at the rows at rest (``<joint>:at_rest``): the balancing torque,
+        whatever the measured torque y needs beyond the rest of the model, within ±F_c:
+        clip(y − ŷ_others − F_c d, ±F_c) (smooth: :func:`soft_clip`); 0 while moving."""
+        if rest_column(self.joint) not in rec.columns:
+            return 0.0
+        at = np.asarray(rec[rest_column(self.joint)][idx], dtype=float)
+        if not at.any():
+            return 0.0
+        y = np.asarray(rec[self.torque][idx], dtype=float)
+        if smooth:
+            return ca.DM(at) * soft_clip(ca.DM(y) - others - moving, fc + 1e-12)
+        return at * np.clip(y - others - moving, -abs(fc), abs(fc))
+
     def _torque(self, e, rec, idx, values=None, smooth=False):
         """Torque of effect ``e`` at rows ``idx`` [N·m] (smooth: CasADi, values symbolic).
 
@@ -197,8 +221,15 @@ class JointPlant(Plant):
 
         idx = slice(None)
         y = np.array(rec[rigid_column(self.joint)], dtype=float)
+        coulomb = []
         for e in fx.by_stage(list(effects), "joint_torque"):
+            if e.name == "joint_coulomb_friction":
+                coulomb.append(e)
+                continue
             y = y + self._torque(e, rec, idx)
+        for e in coulomb:
+            m = self._torque(e, rec, idx)
+            y = y + m + self._static(rec, idx, e.values["torque"], m, y)
         for e in fx.by_stage(list(effects), "timing"):
             y = TimeDelay.shift(rec.t, y, e.delay())
         return {self.torque: y}
@@ -220,9 +251,16 @@ class JointPlant(Plant):
 
         def model_at(idx):
             y = ca.DM(rb_all[idx])
+            coulomb = []
             for e, v in zip(effects, slices):
                 if e.stage == "joint_torque":
+                    if e.name == "joint_coulomb_friction":
+                        coulomb.append(v)
+                        continue
                     y = y + self._torque(e, rec, idx, v, smooth=True)
+            for v in coulomb:
+                m = self._torque(fx.create("joint_coulomb_friction"), rec, idx, v, smooth=True)
+                y = y + m + self._static(rec, idx, v[0], m, y, smooth=True)
             return y
 
         timing = [(e, v) for e, v in zip(effects, slices) if e.stage == "timing"]

@@ -40,13 +40,14 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import median_filter
 
 from exo_opt import effects as fx
 from exo_opt.diagnosis.plant import Recording
 from exo_opt.dynamics.rigid_body import RigidBodyModel
 from exo_opt.dynamics.closed_chain import rigid_body_model
-from exo_opt.diagnosis.rigid_body import (Conditioning, JointPlant, acceleration_column,
-                                          direction_column, resample_uniform, rigid_column, velocity_column)
+from exo_opt.diagnosis.rigid_body import (Conditioning, JointPlant, acceleration_column, direction_column,
+                                          resample_uniform, rest_column, rigid_column, velocity_column)
 from exo_opt.diagnosis.search import Diagnosis, DiagnosisSettings, Workflow
 from exo_opt.errors import DataError, ProblemError, UnknownName
 from exo_opt.config import unit_label
@@ -222,11 +223,16 @@ class RigidBodyProblem:
                              for i, j in enumerate(self.joints)])
         A = np.gradient(V, dt, axis=0)
 
-        rest = {}
+        rest, stuck = {}, {}
         for i, j in enumerate(self.joints):
             raw_v = cols[cv[j]] if j in cv else np.gradient(cols[cp[j]], dt)
-            white = rs.noise_floor_differences(raw_v, order=3) * np.sqrt(2 * fc * dt)  # after the low-pass
+            sv = rs.noise_floor_differences(raw_v, order=3)
+            white = sv * np.sqrt(2 * fc * dt)  # after the low-pass
             rest[j] = float(self.settings.rest_velocity or max(3 * white, 1e-6))
+            # stiction: the joint holds still (the filtered velocity rings around a stop, so
+            # the raw velocity's 5-sample running median is asked too, within 2 σ_v,raw)
+            med = median_filter(raw_v, size=5, mode="nearest")
+            stuck[j] = (np.abs(V[:, i]) <= rest[j]) | (np.abs(med) <= max(2 * sv, rest[j]))
         # Coulomb friction acting on the dynamics puts steps into the true acceleration at
         # each reversal; the filtered acceleration smears them, so the friction torque the
         # data show next to RNEA(q̈_f) is the friction direction through the same low-pass:
@@ -236,7 +242,7 @@ class RigidBodyProblem:
         unit = JointCoulombFriction(torque=1.0)
         direction = {}
         for i, j in enumerate(self.joints):
-            moving = np.where(np.abs(V[:, i]) > rest[j], V[:, i], 0.0)
+            moving = np.where(stuck[j], 0.0, V[:, i])
             vs = self.settings.velocity_scale or 0.1 * rest[j]
             direction[j] = (lowpass(unit.joint_torque(moving, None), 1.0 / dt, fc),
                             lowpass(unit.joint_torque(moving, None, smooth=True, velocity_scale=vs), 1.0 / dt, fc))
@@ -263,6 +269,7 @@ class RigidBodyProblem:
             out[rigid_column(j)] = tau[:, i]
             out[direction_column(j)] = direction[j][0][sl]
             out[direction_column(j, True)] = direction[j][1][sl]
+            out[rest_column(j)] = stuck[j][sl].astype(float)
         info = {"samples_in": int(rec.n), "samples": int(t[sl].size), "dt_s": dt, "resampled": bool(resampled),
                 "cutoff_hz": fc, "filter": "4th-order Butterworth, zero-phase (forward-backward)",
                 "trimmed_each_end_s": float(trim * dt) if sl.start else 0.0,
@@ -270,6 +277,7 @@ class RigidBodyProblem:
                              for j in self.joints},
                 "acceleration": "differentiated from the filtered velocity", "rest_velocity": rest,
                 "coulomb_direction": "sign of the moving velocity through the same low-pass",
+                "at_rest": {j: float(np.mean(stuck[j][sl])) for j in self.joints},
                 "torque": "recorded, through the same low-pass" if self.settings.filter_torque else "recorded, unfiltered",
                 "torque_noise": noise, "noise_gain_squared": gain2, "residual_spacing": 1.0 / gain2}
         info["levels"] = {j: int(np.unique(raw[ct[j]]).size) for j in self.joints}

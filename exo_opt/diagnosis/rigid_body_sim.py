@@ -6,7 +6,13 @@ RNEA, on filtered and differentiated measurements): the motion is *integrated* f
 forward dynamics, Pinocchio's articulated-body algorithm, with classic RK4 at ``dt_sim``:
 
     q̈ = ABA(q, q̇, τ_cmd − τ_f(q̇)),   rotor inertia I_a as ``model.armature`` (inside ABA),
-    τ_f = b q̇ + F_c sign(q̇)           (exact sign, the effects' exact parts),
+    τ_f = b q̇ + f_c                    (the effects' exact parts),
+
+with the Coulomb torque f_c held over each step and chosen by time stepping (Moreau): the
+torque that would stop the joint within the step, projected onto |f_c| ≤ F_c — F_c sign(q̇)
+while the joint slides, the balancing torque while the applied torque cannot overcome F_c
+(stiction at q̇ = 0; an explicit sign(q̇) would instead chatter around zero velocity on small
+inertias and leave a false mean velocity with a reduced mean friction);
 
 on a model with loop joints the whole tree state (q, q̇) is integrated with the tree
 acceleration of Pinocchio's constrained dynamics, ``pin.constraintDynamics``, each loop joint
@@ -113,10 +119,11 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
             qr, vr = ref(t)
             return ex.kp * (qr - q[iv]) + ex.kd * (vr - v[iv])
 
-        def accel(t, q, v):  # q, v: tree state
+        def accel(t, q, v, fric):  # q, v: tree state; fric: Coulomb torque on the independent joints
             tt = np.zeros(model.nv)
-            tt[iv] = command(t, q, v) - visc * v[iv] - coul * np.sign(v[iv])
+            tt[iv] = command(t, q, v) - visc * v[iv] - fric
             return pin.constraintDynamics(model, data, q, v, tt, cms, cds, prox)
+        sel = iv
     else:
         qf, vf = pin.neutral(model), np.zeros(model.nv)
         whole = (model.nq == nj and model.nv == nj and np.array_equal(rb.iq, np.arange(nj))
@@ -135,14 +142,41 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
             g = pin.computeGeneralizedGravity(model, data, qq)[rb.iv]
             return g + ex.kp * (qr - q) + ex.kd * (vr - v)
 
-        def accel(t, q, v):
-            tau = command(t, q, v) - visc * v - coul * np.sign(v)
+        def accel(t, q, v, fric):
+            tau = command(t, q, v) - visc * v - fric
             qq, vv = full(q, v)
             if whole:
                 return pin.aba(model, data, qq, vv, tau)
             tt = np.zeros(model.nv)
             tt[rb.iv] = tau
             return pin.aba(model, data, qq, vv, tt)[rb.iv]
+        sel = np.arange(nj)
+
+    sliding = np.flatnonzero(coul > 0)
+
+    def coulomb(t, q, v, h):
+        """Coulomb torque held over the step (time-stepping, Moreau): the torque f that stops
+        the joints within the step, A f = v/h + a₀ (A = ∂q̈/∂τ on the joints with friction, a₀
+        the acceleration without it), projected joint by joint onto |f_i| ≤ F_c,i (projected
+        Gauss–Seidel): a sliding joint feels F_c sign(v), a joint whose applied torque F_c
+        can hold sticks at v = 0 with the balancing torque."""
+        f = np.zeros(nj)
+        if sliding.size == 0:
+            return f
+        a0 = accel(t, q, v, f)[sel]
+        A = np.empty((sliding.size, sliding.size))
+        for c, i in enumerate(sliding):
+            e = np.zeros(nj)
+            e[i] = -1.0
+            A[:, c] = (accel(t, q, v, e)[sel] - a0)[sliding]
+        rhs = v[sel][sliding] / h + a0[sliding]
+        fs = np.zeros(sliding.size)
+        for _ in range(1 if sliding.size == 1 else 30):
+            for c, i in enumerate(sliding):
+                x = (rhs[c] - A[c] @ fs + A[c, c] * fs[c]) / A[c, c]
+                fs[c] = np.clip(x, -coul[i], coul[i])
+        f[sliding] = fs
+        return f
 
     every = max(1, int(round(1.0 / (rate * dt_sim))))
     q, v = ref(0.0)[0].copy(), np.zeros(nj)
@@ -159,10 +193,11 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
         if k == n_steps:
             break
         h = dt_sim
-        k1v, k1a = v, accel(t, q, v)
-        k2v, k2a = v + 0.5 * h * k1a, accel(t + 0.5 * h, q + 0.5 * h * k1v, v + 0.5 * h * k1a)
-        k3v, k3a = v + 0.5 * h * k2a, accel(t + 0.5 * h, q + 0.5 * h * k2v, v + 0.5 * h * k2a)
-        k4v, k4a = v + h * k3a, accel(t + h, q + h * k3v, v + h * k3a)
+        fr = coulomb(t, q, v, h)
+        k1v, k1a = v, accel(t, q, v, fr)
+        k2v, k2a = v + 0.5 * h * k1a, accel(t + 0.5 * h, q + 0.5 * h * k1v, v + 0.5 * h * k1a, fr)
+        k3v, k3a = v + 0.5 * h * k2a, accel(t + 0.5 * h, q + 0.5 * h * k2v, v + 0.5 * h * k2a, fr)
+        k4v, k4a = v + h * k3a, accel(t + h, q + h * k3v, v + h * k3a, fr)
         q = q + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
         v = v + h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a)
     t = np.array(T)
