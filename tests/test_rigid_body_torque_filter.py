@@ -1,12 +1,14 @@
-"""Parallel filtering of the torque channel in the rigid-body doctor
-(``[settings] filter_torque``, :meth:`RigidBodyProblem.condition`).
+"""Coulomb friction on the loop model: parallel filtering of the torque channel
+(``[settings] filter_torque``, :meth:`RigidBodyProblem.condition`), stiction in the forward
+simulator and static friction in the rigid-body plant.
 
 The filter's white-noise variance ratio g² = Σ h_k² is checked against the ideal low-pass
 2 f_c / f_s and against the variance of filtered random noise; the effective sample count at
 the filter's spacing against N g²; the doctor's noise floor against the torque noise the
-simulator added (known by construction, not estimated); and a Coulomb friction hidden on the
-finger exoskeleton with loops — integrated with Pinocchio's constrained forward dynamics,
-fitted with the projected inverse dynamics — is named alone.
+simulator added (known by construction, not estimated); the simulator's stiction against
+the friction bound; and a Coulomb friction hidden on the finger exoskeleton with loops —
+integrated with Pinocchio's constrained forward dynamics, fitted with the projected inverse
+dynamics — is named alone.
 """
 
 from __future__ import annotations
@@ -52,14 +54,14 @@ def _problem(**settings):
 
 
 def test_filter_torque_setting_is_checked():
-    assert _problem().settings.filter_torque is True
-    assert _problem(filter_torque=False).settings.filter_torque is False
+    assert _problem().settings.filter_torque is False
+    assert _problem(filter_torque=True).settings.filter_torque is True
     with pytest.raises(ProblemError, match="filter_torque"):
         _problem(filter_torque=1)
 
 
 def test_noise_floor_is_that_of_the_filtered_residual():
-    pr = _problem()
+    pr = _problem(filter_torque=True)
     rec = simulate_recording(str(TESTBED), JOINTS, {}, excitation=EXCITATION, seed=5, **NOISE)
     crec, info = pr.condition(rec, pr.model([]))
     g = np.sqrt(info["noise_gain_squared"])
@@ -71,10 +73,26 @@ def test_noise_floor_is_that_of_the_filtered_residual():
         plant = pr.plant(j, pr.model([]), info["rest_velocity"], info)
         assert plant.channel_noise == {f"tau_{j}": n["filtered"]}
         assert plant.residual_spacing == pytest.approx(1 / g ** 2)
-    raw = _problem(filter_torque=False)
+    raw = _problem()
     _, info_raw = raw.condition(rec, raw.model([]))
     assert info_raw["residual_spacing"] == 1.0
     assert raw.plant(JOINTS[0], raw.model([]), info_raw["rest_velocity"], info_raw).channel_noise is None
+
+
+def test_simulator_sticks_at_reversals_within_the_friction_bound():
+    """Time-stepping Coulomb friction: at reversals the joint holds exactly still (no chatter)
+    while the PD torque swings by up to 2 F_c; an explicit sign(q̇) chattered at ~0.02 rad/s."""
+    fc = 1e-3
+    quiet = dict(NOISE, torque_noise=0.0, position_noise=0.0, velocity_noise=0.0)
+    rec = simulate_recording(str(TESTBED), JOINTS, {"exo_mcp": [fx.create("joint_coulomb_friction", torque=fc)]},
+                             excitation=EXCITATION, seed=2, **quiet)
+    v = rec["qd_exo_mcp"]
+    still = np.abs(v) < 1e-5  # a hundredth of the velocity noise the studies record with
+    assert 0.05 < still.mean() < 0.5  # stuck phases at the reversals
+    # between them the joint slides: the 1e-5..2e-3 rad/s creep of a chattering sign is rare
+    assert np.mean((np.abs(v) >= 1e-5) & (np.abs(v) < 2e-3)) < 0.05
+    # the joint without friction is never held
+    assert np.mean(np.abs(rec["qd_exo_pip"]) < 1e-5) < 0.01
 
 
 def test_hidden_coulomb_friction_on_the_loop_model_is_named_alone():

@@ -16,8 +16,8 @@ accelerations always from the filtered velocities; the rest band of each joint (
 the direction of Coulomb friction is undefined) is 3 × the white noise of the filtered
 velocity, σ_v·√(2 f_c Δt) with σ_v the raw velocity's (recorded, or differenced positions;
 MAD of third differences), unless the problem states ``rest_velocity``; ``trim_periods`` / cut-off seconds are cut
-from both ends (filter transients). The recorded torques go through the same low-pass
-(parallel filtering, ``[settings] filter_torque = true``, the default): the model evaluated
+from both ends (filter transients). With ``[settings] filter_torque = true`` the recorded
+torques go through the same low-pass (parallel filtering): the model evaluated
 on filtered kinematics then meets a torque without the content above the cut-off that it
 cannot represent (the kinks a stick-slip or a controller puts into the torque at each
 velocity reversal). The residual's noise is then filtered white noise: σ_f = g σ with σ the
@@ -25,8 +25,8 @@ raw channel's white noise (MAD of third differences) and g² = Σ h_k² the filt
 white-noise variance ratio (≈ 2 f_c Δt), correlated over 1/g² samples; the plant gives σ_f
 as the channel's noise floor and 1/g² as its ``residual_spacing``, with which the workflow
 counts effective samples (BIC, standard errors, scores) and held-out χ².
-``filter_torque = false`` keeps the raw torque, whose noise floor is the MAD of its third
-differences.
+``filter_torque = false`` (the default) keeps the raw torque, whose noise floor is the MAD of
+its third differences.
 
 **Per joint.** Joint-level effects (stage ``joint_torque``, and the reused ``time_delay``)
 change only their own joint's torque, so each tested joint is one :class:`JointPlant`
@@ -39,7 +39,16 @@ acceptance, backward pass, confounders. The prediction of joint j with effects E
 (T_d = 0 without ``time_delay``); Coulomb friction acts on the dynamics, so its steps at
 reversals reach the data through the filtered acceleration: its torque is F_c · H[sign q̇]
 (H the conditioning low-pass; unbiased where the plain sign leaves a false viscous part —
-tested on forward-simulated recordings). A joint whose torque channel carries no information — no
+tested on forward-simulated recordings) while the joint moves. While it holds still (a
+reversal against friction: the applied torque has to change by 2 F_c before the joint moves
+again) the friction is static, the torque that balances the rest of the model within ±F_c:
+
+    τ_c = clip(y − ŷ_others − F_c H[sign q̇], −F_c, F_c)    at rest (y the recorded torque)
+
+(smooth part: a soft clip, :func:`soft_clip`), so the rows at rest say only that |static
+friction| ≤ F_c instead of pulling F_c toward 0 and a false viscous part into the fit. Rest
+is |H[q̇]| ≤ ``rest_velocity`` or |running median₅ of the raw q̇| ≤ max(2 σ_v,raw,
+``rest_velocity``) (the zero-phase filter rings around a stop, the median does not). A joint whose torque channel carries no information — no
 motion, quantized to a few levels, saturated, or flat while the model predicts variation —
 is reported in ``untested`` with the reason and not diagnosed.
 """
@@ -137,11 +146,12 @@ class JointPlant(Plant):
     The conditioned recording carries, per joint, the columns ``<joint>:velocity`` [rad/s],
     ``<joint>:acceleration`` [rad/s²], ``<joint>:rigid_body_torque`` [N·m] (nominal RNEA) and
     ``<joint>:coulomb_direction`` (``:smooth``) [1] (the friction direction, see
-    :meth:`~exo_opt.diagnosis.rigid_body_problem.RigidBodyProblem.condition`);
+    :meth:`~exo_opt.diagnosis.rigid_body_problem.RigidBodyProblem.condition`) and
+    ``<joint>:at_rest`` [0/1] (the joint holds still);
     the plant adds its effects' torques and delays the sum (module docstring).
     rest_velocity: |q̇| at or below it is rest [rad/s] (the direction of friction is then
-    undefined: static friction takes any value in ±F_c, modelled as 0, exact and smooth
-    alike); velocity_scale: v_s of the smooth Coulomb sign [rad/s] (None: rest_velocity/10);
+    undefined: static friction takes the value in ±F_c that balances the rest of the model,
+    :meth:`_static`); velocity_scale: v_s of the smooth Coulomb sign [rad/s] (None: rest_velocity/10);
     max_delay: largest delay the smooth part represents [s]; torque_noise: σ of the torque
     channel's white noise when it was low-pass filtered [N·m] (None: the workflow estimates
     it from the channel); residual_spacing: samples per independent residual sample (1/g²

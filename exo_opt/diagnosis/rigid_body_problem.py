@@ -21,7 +21,7 @@ Problem file (TOML, SI units)::
     rest_velocity = 1e-3                 # optional: |q̇| below it is rest [rad/s] (default: from the noise)
     velocity_scale = 1e-4                # optional: v_s of the smooth Coulomb sign [rad/s] (default: rest/10)
     max_delay = 0.05                     # largest delay the fit represents [s]
-    filter_torque = true                 # the torque through the kinematics' low-pass (false: raw torque)
+    filter_torque = false                # true: the torque through the kinematics' low-pass (parallel filtering)
     # ... and any DiagnosisSettings / FitSettings field
 
 Several ``--data`` files are merged on their time column (identical stamps required). The
@@ -77,7 +77,8 @@ class RigidBodySettings:
     kinematics (parallel filtering: τ_f = H[τ] is compared with the model evaluated on
     H-filtered kinematics; the noise floor becomes that of the filtered residual, σ_f = g σ,
     g² = Σ h_k², and the residual's samples are counted as 1/g² per independent one).
-    False: the raw torque (what the recording carries above the cut-off stays in the residual)."""
+    False (default): the raw torque (what the recording carries above the cut-off stays in the
+    residual, counted as white noise of the MAD σ)."""
 
     nominal: str = "trusted"
     rest_velocity: float | None = None
@@ -87,7 +88,7 @@ class RigidBodySettings:
     min_levels: int = 64
     saturation: float = 0.05
     flat_ratio: float = 0.1
-    filter_torque: bool = True
+    filter_torque: bool = False
     conditioning: Conditioning = field(default_factory=Conditioning)
     workflow: DiagnosisSettings = field(default_factory=DiagnosisSettings)
 
@@ -107,7 +108,7 @@ def settings_from_table(table: dict, where: str) -> RigidBodySettings:
         wf = workflow_settings(table, where)
     except UnknownName as e:
         raise UnknownName("key", e.name, sorted(set(e.valid) | rb | cond), where=f"{where} [settings]") from None
-    if not isinstance(kw.get("filter_torque", True), bool):
+    if not isinstance(kw.get("filter_torque", False), bool):
         raise ProblemError(f"{where} [settings]: 'filter_torque' must be true or false, got {kw['filter_torque']!r}")
     for k, v in {**kw, **ck}.items():
         if k not in ("nominal", "filter_torque") and (isinstance(v, bool) or not isinstance(v, (int, float))):

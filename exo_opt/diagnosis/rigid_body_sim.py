@@ -11,8 +11,9 @@ forward dynamics, Pinocchio's articulated-body algorithm, with classic RK4 at ``
 with the Coulomb torque f_c held over each step and chosen by time stepping (Moreau): the
 torque that would stop the joint within the step, projected onto |f_c| ≤ F_c — F_c sign(q̇)
 while the joint slides, the balancing torque while the applied torque cannot overcome F_c
-(stiction at q̇ = 0; an explicit sign(q̇) would instead chatter around zero velocity on small
-inertias and leave a false mean velocity with a reduced mean friction);
+(stiction at q̇ = 0: the Euler estimate of that torque, then two corrections so that the RK4
+step itself ends at rest; an explicit sign(q̇) would instead chatter around zero velocity on
+small inertias and leave a false mean velocity with a reduced mean friction);
 
 on a model with loop joints the whole tree state (q, q̇) is integrated with the tree
 acceleration of Pinocchio's constrained dynamics, ``pin.constraintDynamics``, each loop joint
@@ -162,7 +163,7 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
         can hold sticks at v = 0 with the balancing torque."""
         f = np.zeros(nj)
         if sliding.size == 0:
-            return f
+            return f, None
         a0 = accel(t, q, v, f)[sel]
         A = np.empty((sliding.size, sliding.size))
         for c, i in enumerate(sliding):
@@ -176,7 +177,14 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
                 x = (rhs[c] - A[c] @ fs + A[c, c] * fs[c]) / A[c, c]
                 fs[c] = np.clip(x, -coul[i], coul[i])
         f[sliding] = fs
-        return f
+        return f, A
+
+    def rk4(t, q, v, h, fr):
+        k1v, k1a = v, accel(t, q, v, fr)
+        k2v, k2a = v + 0.5 * h * k1a, accel(t + 0.5 * h, q + 0.5 * h * k1v, v + 0.5 * h * k1a, fr)
+        k3v, k3a = v + 0.5 * h * k2a, accel(t + 0.5 * h, q + 0.5 * h * k2v, v + 0.5 * h * k2a, fr)
+        k4v, k4a = v + h * k3a, accel(t + h, q + h * k3v, v + h * k3a, fr)
+        return q + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v), v + h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a)
 
     every = max(1, int(round(1.0 / (rate * dt_sim))))
     q, v = ref(0.0)[0].copy(), np.zeros(nj)
@@ -193,13 +201,16 @@ def simulate_recording(urdf: str, joints: list[str], hidden: dict[str, list[fx.E
         if k == n_steps:
             break
         h = dt_sim
-        fr = coulomb(t, q, v, h)
-        k1v, k1a = v, accel(t, q, v, fr)
-        k2v, k2a = v + 0.5 * h * k1a, accel(t + 0.5 * h, q + 0.5 * h * k1v, v + 0.5 * h * k1a, fr)
-        k3v, k3a = v + 0.5 * h * k2a, accel(t + 0.5 * h, q + 0.5 * h * k2v, v + 0.5 * h * k2a, fr)
-        k4v, k4a = v + h * k3a, accel(t + h, q + h * k3v, v + h * k3a, fr)
-        q = q + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        v = v + h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a)
+        fr, A = coulomb(t, q, v, h)
+        q1, v1 = rk4(t, q, v, h, fr)
+        held = sliding[np.abs(fr[sliding]) < coul[sliding]] if A is not None else sliding[:0]
+        for _ in range(2 if held.size else 0):  # held joints: correct the torque so the RK4 step ends at rest
+            k = np.searchsorted(sliding, held)
+            fr = fr.copy()
+            fr[held] += np.linalg.solve(A[np.ix_(k, k)], v1[sel][held] / h)
+            fr[held] = np.clip(fr[held], -coul[held], coul[held])
+            q1, v1 = rk4(t, q, v, h, fr)
+        q, v = q1, v1
     t = np.array(T)
     Q, V, U = np.array(Q), np.array(V), np.array(U)
     cols = {"t": t}
