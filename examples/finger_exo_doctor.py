@@ -81,16 +81,30 @@ def study(n_clean: int = 4, seed0: int = 3000, log=print) -> dict:
     """The loop-model version of examples/rigid_body_study.py: ``n_clean`` clean recordings
     (noise seeds seed0…), then each single effect and the friction / offset+inertia pairs on
     each independent joint in turn (14 recordings, magnitudes 0.75–1.25 × REFERENCE, seeds
-    seed0 + 100…); counts the clean ones naming nothing and the joints' exact named sets."""
+    seed0 + 100…); counts the clean ones naming nothing and the joints' exact named sets.
+    A recording whose motion leaves the loop closure's reach (the closure solver does not
+    converge at some sample) is counted under ``skipped``, not diagnosed."""
     import numpy as np
 
     from exo_opt import effects as fx
     from exo_opt.diagnosis.rigid_body_problem import word
+    from exo_opt.errors import ClosureDidNotConverge
 
-    out = {"clean": [], "effects": []}
+    out = {"clean": [], "effects": [], "skipped": []}
+
+    def run(hidden, seed):
+        problem, rec = simulate(hidden, seed)
+        try:
+            return problem.diagnose(rec, problem.model([]), seed=0)
+        except ClosureDidNotConverge as e:
+            out["skipped"].append({"seed": seed, "reason": str(e)})
+            log(f"seed {seed} skipped: {e}")
+            return None
+
     for k in range(n_clean):
-        problem, rec = simulate({}, seed0 + k)
-        d = problem.diagnose(rec, problem.model([]), seed=0)
+        d = run({}, seed0 + k)
+        if d is None:
+            continue
         out["clean"].append(sorted(f"{e['joint']}:{e['name']}" for e in d.effects()))
         log(f"clean {k}: {out['clean'][-1]}")
     rng = np.random.default_rng(seed0)
@@ -98,8 +112,9 @@ def study(n_clean: int = 4, seed0: int = 3000, log=print) -> dict:
     for k in range(2 * len(SETS)):
         names, joint = SETS[k % len(SETS)], joints[k // len(SETS)]
         hidden = {joint: [fx.create(n, **{REFERENCE[n][0]: REFERENCE[n][1] * rng.uniform(0.75, 1.25)}) for n in names]}
-        problem, rec = simulate(hidden, seed0 + 100 + k)
-        d = problem.diagnose(rec, problem.model([]), seed=0)
+        d = run(hidden, seed0 + 100 + k)
+        if d is None:
+            continue
         named = {j: sorted(e["name"] for e in d.effects() if e["joint"] == j) for j in joints}
         want = {j: sorted(word(e.name) for e in hidden.get(j, [])) for j in joints}
         out["effects"].append({"hidden": {j: [repr(e) for e in v] for j, v in hidden.items()}, "named": named,
@@ -107,7 +122,8 @@ def study(n_clean: int = 4, seed0: int = 3000, log=print) -> dict:
         log(f"effects {k}: {out['effects'][-1]}")
     c, e = out["clean"], out["effects"]
     out["summary"] = {"clean_recordings": len(c), "clean_with_no_effect": sum(1 for x in c if not x),
-                      "effect_recordings": len(e), "exact_set": sum(1 for x in e if x["exact"])}
+                      "effect_recordings": len(e), "exact_set": sum(1 for x in e if x["exact"]),
+                      "skipped": len(out["skipped"])}
     log(out["summary"])
     return out
 
