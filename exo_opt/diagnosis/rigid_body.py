@@ -16,8 +16,17 @@ accelerations always from the filtered velocities; the rest band of each joint (
 the direction of Coulomb friction is undefined) is 3 × the white noise of the filtered
 velocity, σ_v·√(2 f_c Δt) with σ_v the raw velocity's (recorded, or differenced positions;
 MAD of third differences), unless the problem states ``rest_velocity``; ``trim_periods`` / cut-off seconds are cut
-from both ends (filter transients). The recorded torques are *not* filtered: their noise
-floor is the workflow's σ (MAD of third differences).
+from both ends (filter transients). With ``[settings] filter_torque = true`` the recorded
+torques go through the same low-pass (parallel filtering): the model evaluated
+on filtered kinematics then meets a torque without the content above the cut-off that it
+cannot represent (the kinks a stick-slip or a controller puts into the torque at each
+velocity reversal). The residual's noise is then filtered white noise: σ_f = g σ with σ the
+raw channel's white noise (MAD of third differences) and g² = Σ h_k² the filter's
+white-noise variance ratio (≈ 2 f_c Δt), correlated over 1/g² samples; the plant gives σ_f
+as the channel's noise floor and 1/g² as its ``residual_spacing``, with which the workflow
+counts effective samples (BIC, standard errors, scores) and held-out χ².
+``filter_torque = false`` (the default) keeps the raw torque, whose noise floor is the MAD of
+its third differences.
 
 **Per joint.** Joint-level effects (stage ``joint_torque``, and the reused ``time_delay``)
 change only their own joint's torque, so each tested joint is one :class:`JointPlant`
@@ -30,7 +39,16 @@ acceptance, backward pass, confounders. The prediction of joint j with effects E
 (T_d = 0 without ``time_delay``); Coulomb friction acts on the dynamics, so its steps at
 reversals reach the data through the filtered acceleration: its torque is F_c · H[sign q̇]
 (H the conditioning low-pass; unbiased where the plain sign leaves a false viscous part —
-tested on forward-simulated recordings). A joint whose torque channel carries no information — no
+tested on forward-simulated recordings) while the joint moves. While it holds still (a
+reversal against friction: the applied torque has to change by 2 F_c before the joint moves
+again) the friction is static, the torque that balances the rest of the model within ±F_c:
+
+    τ_c = clip(y − ŷ_others − F_c H[sign q̇], −F_c, F_c)    at rest (y the recorded torque)
+
+(smooth part: a soft clip, :func:`soft_clip`), so the rows at rest say only that |static
+friction| ≤ F_c instead of pulling F_c toward 0 and a false viscous part into the fit. Rest
+is |H[q̇]| ≤ ``rest_velocity`` or |running median₅ of the raw q̇| ≤ max(2 σ_v,raw,
+``rest_velocity``) (the zero-phase filter rings around a stop, the median does not). A joint whose torque channel carries no information — no
 motion, quantized to a few levels, saturated, or flat while the model predicts variation —
 is reported in ``untested`` with the reason and not diagnosed.
 """
@@ -111,6 +129,16 @@ def direction_column(joint: str, smooth: bool = False) -> str:
     return f"{joint}:coulomb_direction" + (":smooth" if smooth else "")
 
 
+def rest_column(joint: str) -> str:
+    return f"{joint}:at_rest"
+
+
+def soft_clip(x, limit):
+    """Smooth clip of x to ±limit: limit·u/(1 + u⁸)^(1/8), u = x/limit (CasADi or numpy)."""
+    u = x / limit
+    return limit * u / (1 + u ** 8) ** 0.125
+
+
 @dataclass
 class JointPlant(Plant):
     """One joint's torque channel of a rigid-body model (plant contract, :mod:`.plant`).
@@ -118,12 +146,16 @@ class JointPlant(Plant):
     The conditioned recording carries, per joint, the columns ``<joint>:velocity`` [rad/s],
     ``<joint>:acceleration`` [rad/s²], ``<joint>:rigid_body_torque`` [N·m] (nominal RNEA) and
     ``<joint>:coulomb_direction`` (``:smooth``) [1] (the friction direction, see
-    :meth:`~exo_opt.diagnosis.rigid_body_problem.RigidBodyProblem.condition`);
+    :meth:`~exo_opt.diagnosis.rigid_body_problem.RigidBodyProblem.condition`) and
+    ``<joint>:at_rest`` [0/1] (the joint holds still);
     the plant adds its effects' torques and delays the sum (module docstring).
     rest_velocity: |q̇| at or below it is rest [rad/s] (the direction of friction is then
-    undefined: static friction takes any value in ±F_c, modelled as 0, exact and smooth
-    alike); velocity_scale: v_s of the smooth Coulomb sign [rad/s] (None: rest_velocity/10);
-    max_delay: largest delay the smooth part represents [s].
+    undefined: static friction takes the value in ±F_c that balances the rest of the model,
+    :meth:`_static`); velocity_scale: v_s of the smooth Coulomb sign [rad/s] (None: rest_velocity/10);
+    max_delay: largest delay the smooth part represents [s]; torque_noise: σ of the torque
+    channel's white noise when it was low-pass filtered [N·m] (None: the workflow estimates
+    it from the channel); residual_spacing: samples per independent residual sample (1/g²
+    of that low-pass; 1 unfiltered).
     """
 
     joint: str
@@ -133,6 +165,8 @@ class JointPlant(Plant):
     velocity_scale: float | None = None
     max_delay: float = 0.05
     unit: str = "N m"
+    torque_noise: float | None = None
+    residual_spacing: float = 1.0
 
     stages = ("timing", "joint_torque")
     noisy_inputs: list = field(default_factory=list)
@@ -141,6 +175,10 @@ class JointPlant(Plant):
         self.name = f"rigid_body:{self.joint}"
         self.channel_units = {self.torque: self.unit}
         self.signal_labels = {"input": f"{self.joint} position", "load": f"{self.joint} rigid-body torque"}
+
+    @property
+    def channel_noise(self):
+        return None if self.torque_noise is None else {self.torque: float(self.torque_noise)}
 
     @property
     def inputs(self):
@@ -157,6 +195,20 @@ class JointPlant(Plant):
             if d.name in timing:
                 d.upper = min(d.upper, self.max_delay)
         return out
+
+    def _static(self, rec, idx, fc, moving, others, smooth=False):
+        """Static friction at the rows at rest (``<joint>:at_rest``): the balancing torque,
+        whatever the measured torque y needs beyond the rest of the model, within ±F_c:
+        clip(y − ŷ_others − F_c d, ±F_c) (smooth: :func:`soft_clip`); 0 while moving."""
+        if rest_column(self.joint) not in rec.columns:
+            return 0.0
+        at = np.asarray(rec[rest_column(self.joint)][idx], dtype=float)
+        if not at.any():
+            return 0.0
+        y = np.asarray(rec[self.torque][idx], dtype=float)
+        if smooth:
+            return ca.DM(at) * soft_clip(ca.DM(y) - others - moving, fc + 1e-12)
+        return at * np.clip(y - others - moving, -abs(fc), abs(fc))
 
     def _torque(self, e, rec, idx, values=None, smooth=False):
         """Torque of effect ``e`` at rows ``idx`` [N·m] (smooth: CasADi, values symbolic).
@@ -179,8 +231,15 @@ class JointPlant(Plant):
 
         idx = slice(None)
         y = np.array(rec[rigid_column(self.joint)], dtype=float)
+        coulomb = []
         for e in fx.by_stage(list(effects), "joint_torque"):
+            if e.name == "joint_coulomb_friction":
+                coulomb.append(e)
+                continue
             y = y + self._torque(e, rec, idx)
+        for e in coulomb:
+            m = self._torque(e, rec, idx)
+            y = y + m + self._static(rec, idx, e.values["torque"], m, y)
         for e in fx.by_stage(list(effects), "timing"):
             y = TimeDelay.shift(rec.t, y, e.delay())
         return {self.torque: y}
@@ -202,9 +261,16 @@ class JointPlant(Plant):
 
         def model_at(idx):
             y = ca.DM(rb_all[idx])
+            coulomb = []
             for e, v in zip(effects, slices):
                 if e.stage == "joint_torque":
+                    if e.name == "joint_coulomb_friction":
+                        coulomb.append(v)
+                        continue
                     y = y + self._torque(e, rec, idx, v, smooth=True)
+            for v in coulomb:
+                m = self._torque(fx.create("joint_coulomb_friction"), rec, idx, v, smooth=True)
+                y = y + m + self._static(rec, idx, v[0], m, y, smooth=True)
             return y
 
         timing = [(e, v) for e, v in zip(effects, slices) if e.stage == "timing"]
