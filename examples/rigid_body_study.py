@@ -8,8 +8,13 @@ pairs in turn, on alternating joints, magnitudes drawn 0.75–1.25 × a referenc
 each, and counts: recordings with any named effect among the clean ones; joints whose named
 set equals the hidden set; true values inside the reported 95 % intervals.
 
+``--model finger_exo`` (first argument) runs the same study on the loop model instead: the finger
+exoskeleton testbed of examples/finger_exo_doctor.py (urdf/index_finger_exo_testbed.urdf through its
+two loops, joints exo_mcp and exo_pip, the problem file problems/finger_exo_diagnosis.toml, 0.2 mN·m
+torque noise), with magnitudes scaled to its 1e-5..1e-4 kg·m² inertias.
+
 ``python examples/rigid_body_study.py spread N`` hides each single effect at its reference
-magnitude on shoulder_pitch in N recordings (noise seeds 500…) and prints, per effect, the
+magnitude on the first joint in N recordings (noise seeds 500…) and prints, per effect, the
 mean bias of the estimate and its spread against the mean reported standard error (a ratio
 above 1: the intervals are too narrow).
 """
@@ -24,14 +29,38 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-JOINTS = ["shoulder_pitch", "elbow"]
-REFERENCE = {"viscous_friction": ("coefficient", 0.05), "joint_coulomb_friction": ("torque", 0.08),
-             "torque_offset": ("torque", 0.06), "actuator_inertia": ("inertia", 0.02), "time_delay": ("delay", 0.008)}
+MODELS = {
+    "arm": {"joints": ["shoulder_pitch", "elbow"],
+            "reference": {"viscous_friction": ("coefficient", 0.05), "joint_coulomb_friction": ("torque", 0.08),
+                          "torque_offset": ("torque", 0.06), "actuator_inertia": ("inertia", 0.02),
+                          "time_delay": ("delay", 0.008)}},
+    "finger_exo": {"joints": ["exo_mcp", "exo_pip"],
+                   "reference": {"viscous_friction": ("coefficient", 2e-3), "joint_coulomb_friction": ("torque", 1e-3),
+                                 "torque_offset": ("torque", 1e-3), "actuator_inertia": ("inertia", 1e-5),
+                                 "time_delay": ("delay", 0.008)}},
+}
+MODEL = "arm"
+JOINTS = MODELS[MODEL]["joints"]
+REFERENCE = MODELS[MODEL]["reference"]
+
+
+def use_model(name: str) -> None:
+    """Select the study's model (``arm`` or ``finger_exo``)."""
+    global MODEL, JOINTS, REFERENCE
+    if name not in MODELS:
+        raise SystemExit(f"unknown model '{name}' (valid: {', '.join(MODELS)})")
+    MODEL, JOINTS, REFERENCE = name, MODELS[name]["joints"], MODELS[name]["reference"]
 SETS = [["viscous_friction"], ["joint_coulomb_friction"], ["torque_offset"], ["actuator_inertia"], ["time_delay"],
         ["viscous_friction", "joint_coulomb_friction"], ["torque_offset", "actuator_inertia"]]
 
 
 def diagnose(hidden: dict, seed: int):
+    if MODEL == "finger_exo":
+        sys.path.insert(0, str(ROOT / "examples"))
+        from finger_exo_doctor import simulate
+
+        problem, rec = simulate(hidden, seed)
+        return problem.diagnose(rec, problem.model([]), seed=0)
     from exo_opt.diagnosis.rigid_body_problem import load
     from exo_opt.diagnosis.rigid_body_sim import problem_table, simulate_recording
 
@@ -89,8 +118,8 @@ def spread(n: int, log=print) -> dict:
         p, val = REFERENCE[name]
         est, se = [], []
         for s in range(n):
-            d = diagnose({"shoulder_pitch": [fx.create(name, **{p: val})]}, 500 + s)
-            e = [e for e in d.effects() if e["joint"] == "shoulder_pitch" and e["effect"] == name]
+            d = diagnose({JOINTS[0]: [fx.create(name, **{p: val})]}, 500 + s)
+            e = [e for e in d.effects() if e["joint"] == JOINTS[0] and e["effect"] == name]
             if e:
                 est.append(e[0]["parameters"][p])
                 se.append(e[0]["standard_errors"][p])
@@ -103,6 +132,9 @@ def spread(n: int, log=print) -> dict:
 
 
 if __name__ == "__main__":
+    if len(sys.argv) > 2 and sys.argv[1] == "--model":
+        use_model(sys.argv[2])
+        del sys.argv[1:3]
     if len(sys.argv) > 1 and sys.argv[1] == "spread":
         spread(int(sys.argv[2]) if len(sys.argv) > 2 else 8)
         sys.exit(0)
