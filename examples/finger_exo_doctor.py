@@ -10,8 +10,8 @@ problems/finger_exo_diagnosis.toml and writes OUT_DIR/doctor/diagnosis.json and 
 hides each joint effect alone (seed 2, same motion and noise) and prints what the doctor
 names for it.
 
-``python examples/finger_exo_doctor.py study [N_CLEAN [OUT.json]]`` runs the singles-and-pairs
-study of examples/rigid_body_study.py on this loop model (:func:`study`).
+The singles-and-pairs study on this loop model is
+``python examples/rigid_body_study.py --model finger_exo N_CLEAN N_EFFECT [OUT.json]``.
 """
 
 from __future__ import annotations
@@ -70,76 +70,11 @@ def each() -> None:
         print(f"hidden {joint}: {effect!r} -> {named} [{d.verdict}]", flush=True)
 
 
-# reference magnitudes on the testbed (inertias 1e-5..1e-4 kg·m², torque noise 0.2 mN·m)
-REFERENCE = {"viscous_friction": ("coefficient", 2e-3), "joint_coulomb_friction": ("torque", 1e-3),
-             "torque_offset": ("torque", 1e-3), "actuator_inertia": ("inertia", 1e-5), "time_delay": ("delay", 0.008)}
-SETS = [["viscous_friction"], ["joint_coulomb_friction"], ["torque_offset"], ["actuator_inertia"], ["time_delay"],
-        ["viscous_friction", "joint_coulomb_friction"], ["torque_offset", "actuator_inertia"]]
-
-
-def study(n_clean: int = 4, seed0: int = 3000, log=print) -> dict:
-    """The loop-model version of examples/rigid_body_study.py: ``n_clean`` clean recordings
-    (noise seeds seed0…), then each single effect and the friction / offset+inertia pairs on
-    each independent joint in turn (14 recordings, magnitudes 0.75–1.25 × REFERENCE, seeds
-    seed0 + 100…); counts the clean ones naming nothing and the joints' exact named sets.
-    A recording whose motion leaves the loop closure's reach (the closure solver does not
-    converge at some sample) is counted under ``skipped``, not diagnosed."""
-    import numpy as np
-
-    from exo_opt import effects as fx
-    from exo_opt.diagnosis.rigid_body_problem import word
-    from exo_opt.errors import ClosureDidNotConverge
-
-    out = {"clean": [], "effects": [], "skipped": []}
-
-    def run(hidden, seed):
-        problem, rec = simulate(hidden, seed)
-        try:
-            return problem.diagnose(rec, problem.model([]), seed=0)
-        except ClosureDidNotConverge as e:
-            out["skipped"].append({"seed": seed, "reason": str(e)})
-            log(f"seed {seed} skipped: {e}")
-            return None
-
-    for k in range(n_clean):
-        d = run({}, seed0 + k)
-        if d is None:
-            continue
-        out["clean"].append(sorted(f"{e['joint']}:{e['name']}" for e in d.effects()))
-        log(f"clean {k}: {out['clean'][-1]}")
-    rng = np.random.default_rng(seed0)
-    joints = ["exo_mcp", "exo_pip"]
-    for k in range(2 * len(SETS)):
-        names, joint = SETS[k % len(SETS)], joints[k // len(SETS)]
-        hidden = {joint: [fx.create(n, **{REFERENCE[n][0]: REFERENCE[n][1] * rng.uniform(0.75, 1.25)}) for n in names]}
-        d = run(hidden, seed0 + 100 + k)
-        if d is None:
-            continue
-        named = {j: sorted(e["name"] for e in d.effects() if e["joint"] == j) for j in joints}
-        want = {j: sorted(word(e.name) for e in hidden.get(j, [])) for j in joints}
-        out["effects"].append({"hidden": {j: [repr(e) for e in v] for j, v in hidden.items()}, "named": named,
-                               "exact": named == want, "verdict": d.verdict})
-        log(f"effects {k}: {out['effects'][-1]}")
-    c, e = out["clean"], out["effects"]
-    out["summary"] = {"clean_recordings": len(c), "clean_with_no_effect": sum(1 for x in c if not x),
-                      "effect_recordings": len(e), "exact_set": sum(1 for x in e if x["exact"]),
-                      "skipped": len(out["skipped"])}
-    log(out["summary"])
-    return out
-
-
 if __name__ == "__main__":
     from exo_opt.cli import main
 
     if len(sys.argv) > 1 and sys.argv[1] == "each":
         each()
-        sys.exit(0)
-    if len(sys.argv) > 1 and sys.argv[1] == "study":
-        res = study(int(sys.argv[2]) if len(sys.argv) > 2 else 4, log=lambda m: print(m, flush=True))
-        if len(sys.argv) > 3:
-            import json
-
-            Path(sys.argv[3]).write_text(json.dumps(res, indent=1))
         sys.exit(0)
     out = sys.argv[1] if len(sys.argv) > 1 else "out/finger_exo"
     data = record(out)

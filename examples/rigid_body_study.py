@@ -71,12 +71,29 @@ def diagnose(hidden: dict, seed: int):
 
 
 def study(n_clean: int, n_effect: int, seed0: int = 1000, log=None) -> dict:
+    """Clean and hidden-effect recordings, diagnosed (module docstring). A recording whose
+    motion leaves the loop closure's reach (the closure does not converge at a sample: the
+    multi-sine drives the finger testbed past its workspace boundary for some seeds) is
+    counted under ``skipped`` with the reason, not diagnosed."""
     from exo_opt import effects as fx
     from exo_opt.diagnosis.rigid_body_problem import word
+    from exo_opt.errors import ClosureDidNotConverge
 
-    out = {"clean": [], "effects": []}
+    out = {"clean": [], "effects": [], "skipped": []}
+
+    def run(hidden, seed):
+        try:
+            return diagnose(hidden, seed)
+        except ClosureDidNotConverge as exc:
+            out["skipped"].append({"seed": seed, "reason": str(exc)})
+            if log:
+                log(f"seed {seed} skipped: {exc}")
+            return None
+
     for k in range(n_clean):
-        d = diagnose({}, seed0 + k)
+        d = run({}, seed0 + k)
+        if d is None:
+            continue
         out["clean"].append(sorted(f"{e['joint']}:{e['name']}" for e in d.effects()))
         if log:
             log(f"clean {k}: {out['clean'][-1]}")
@@ -85,7 +102,9 @@ def study(n_clean: int, n_effect: int, seed0: int = 1000, log=None) -> dict:
         names = SETS[k % len(SETS)]
         joint = JOINTS[(k // len(SETS)) % 2]
         hidden = {joint: [fx.create(n, **{REFERENCE[n][0]: REFERENCE[n][1] * rng.uniform(0.75, 1.25)}) for n in names]}
-        d = diagnose(hidden, seed0 + 10_000 + k)
+        d = run(hidden, seed0 + 10_000 + k)
+        if d is None:
+            continue
         named = {j: sorted(e["name"] for e in d.effects() if e["joint"] == j) for j in JOINTS}
         want = {j: sorted(word(e.name) for e in hidden.get(j, [])) for j in JOINTS}
         inside, total = 0, 0
@@ -105,7 +124,8 @@ def study(n_clean: int, n_effect: int, seed0: int = 1000, log=None) -> dict:
     out["summary"] = {
         "clean_recordings": len(c), "clean_with_no_effect": sum(1 for x in c if not x),
         "effect_recordings": len(e), "exact_set": sum(1 for x in e if x["exact"]),
-        "estimates_inside_95": sum(x["inside_95"] for x in e), "estimates": sum(x["estimates"] for x in e)}
+        "estimates_inside_95": sum(x["inside_95"] for x in e), "estimates": sum(x["estimates"] for x in e),
+        "skipped": len(out["skipped"])}
     return out
 
 
