@@ -15,10 +15,15 @@ Generated into one folder:
       void <name>_reset(double* x);
       int  <name>_run(long n, const double* U, double* x, const double* par, double* Y);
       double <name>_time_run(long n, long repeats, const double* U, const double* par);
+      double <name>_time_parts(long n, long repeats, const double* U, const double* par,
+                               double* parts);
 
   ``step`` does exactly what :class:`~exo_opt.control.program.PythonStep` does: NaN check →
   ``safe``; else ``pre`` → QP fallback chain → ``post``. ``time_run`` times ``repeats``
-  passes over U inside C (``clock_gettime``) and returns seconds per step;
+  passes over U inside C (``clock_gettime``) and returns seconds per step; ``time_parts``
+  does the same with the clock read around each stage and writes the seconds per step of
+  ``pre``, the QP chain and ``post`` into ``parts[3]`` (the four clock reads per step,
+  ~20-30 ns each, are inside the stages' times);
 * ``<name>_harness.c`` — a plain C ``main``: ``harness INPUTS.csv OUTPUTS.csv [REPEATS]``
   reads recorded measurements (CSV with a header row, one step per row, ``nan`` allowed),
   runs the controller with the default parameters and writes the outputs (``%.17g``), then
@@ -134,6 +139,7 @@ void {name}_reset(double* x);
 int {name}_step(const double* u, double* x, const double* par, double* y);
 int {name}_run(long n, const double* U, double* x, const double* par, double* Y);
 double {name}_time_run(long n, long repeats, const double* U, const double* par);
+double {name}_time_parts(long n, long repeats, const double* U, const double* par, double* parts);
 #endif
 """)
     qp_decl, qp_code = "", ""
@@ -166,6 +172,7 @@ double {name}_time_run(long n, long repeats, const double* U, const double* par)
         qp_code += f"  {name}_arg[0] = u; {name}_arg[1] = x; {name}_arg[2] = par;\n"
         qp_code += "".join(f"  {name}_res[{i}] = {o};\n" for i, o in enumerate(outs))
         qp_code += f"  {name}_pre({name}_arg, {name}_res, {name}_iw, {name}_w, 0);\n"
+        qp_code += "  if (ts) clock_gettime(CLOCK_MONOTONIC, ts + 1);\n"
         qp_code += f"  for (k = 0; k < {NQ}; ++k) {{ {name}_s[k] = -1.0; {name}_s[{NQ} + k] = 0.0; }}\n"
         if dense:
             qp_code += f"  if (!{name}_dqp_ready) {name}_dqp_init();\n"
@@ -187,6 +194,7 @@ double {name}_time_run(long n, long repeats, const double* U, const double* par)
         qp_code += "post:\n"
         aux = f"{name}_aux"
     else:
+        qp_code += "  if (ts) clock_gettime(CLOCK_MONOTONIC, ts + 1);\n"
         qp_decl += f"static const double {name}_aux[1] = {{0.0}};\n"
         aux = f"{name}_aux"
     pre_inc = f'#include "{name}_pre.h"\n' if program.pre is not None else ""
@@ -211,25 +219,56 @@ static double {name}_xn[{max(NX, 1)}];
 
 void {name}_reset(double* x) {{ memcpy(x, {name}_x0, sizeof(double) * {NX}); }}
 
-int {name}_step(const double* u, double* x, const double* par, double* y) {{
+/* one step; ts == NULL: untimed, else ts[0..3] take the clock before pre, after pre,
+   after the QP chain and after post */
+static int {name}_step_impl(const double* u, double* x, const double* par, double* y, struct timespec* ts) {{
   long k;
   long status = 0;
   (void)status;
+  if (ts) clock_gettime(CLOCK_MONOTONIC, ts);
   for (k = 0; k < {NU}; ++k) {{
     if (!isfinite(u[k])) {{
       {name}_arg[0] = x; {name}_arg[1] = par;
       {name}_res[0] = y; {name}_res[1] = {name}_xn;
       {name}_safe({name}_arg, {name}_res, {name}_iw, {name}_w, 0);
       memcpy(x, {name}_xn, sizeof(double) * {NX});
+      if (ts) {{ clock_gettime(CLOCK_MONOTONIC, ts + 1); ts[2] = ts[3] = ts[1]; }}
       return 1;
     }}
   }}
-{qp_code}  {name}_arg[0] = u; {name}_arg[1] = x; {name}_arg[2] = par; {name}_arg[3] = {aux};
+{qp_code}  if (ts) clock_gettime(CLOCK_MONOTONIC, ts + 2);
+  {name}_arg[0] = u; {name}_arg[1] = x; {name}_arg[2] = par; {name}_arg[3] = {aux};
   {name}_arg[4] = {name}_z; {name}_arg[5] = {name}_s;
   {name}_res[0] = y; {name}_res[1] = {name}_xn;
   {name}_post({name}_arg, {name}_res, {name}_iw, {name}_w, 0);
   memcpy(x, {name}_xn, sizeof(double) * {NX});
+  if (ts) clock_gettime(CLOCK_MONOTONIC, ts + 3);
   return 0;
+}}
+
+int {name}_step(const double* u, double* x, const double* par, double* y) {{
+  return {name}_step_impl(u, x, par, y, 0);
+}}
+
+static double {name}_dt(const struct timespec* a, const struct timespec* b) {{
+  return (double)(b->tv_sec - a->tv_sec) + 1e-9 * (double)(b->tv_nsec - a->tv_nsec);
+}}
+
+double {name}_time_parts(long n, long repeats, const double* U, const double* par, double* parts) {{
+  double x[{max(NX, 1)}], y[{NY}];
+  struct timespec ts[4];
+  long r, i;
+  parts[0] = parts[1] = parts[2] = 0.0;
+  {name}_reset(x);
+  for (r = 0; r < repeats; ++r)
+    for (i = 0; i < n; ++i) {{
+      {name}_step_impl(U + i * {NU}, x, par, y, ts);
+      parts[0] += {name}_dt(ts, ts + 1);
+      parts[1] += {name}_dt(ts + 1, ts + 2);
+      parts[2] += {name}_dt(ts + 2, ts + 3);
+    }}
+  for (i = 0; i < 3; ++i) parts[i] /= (double)(n * repeats);
+  return parts[0] + parts[1] + parts[2];
 }}
 
 int {name}_run(long n, const double* U, double* x, const double* par, double* Y) {{
@@ -406,6 +445,9 @@ class CStep:
         self._time = getattr(self._lib, f"{n}_time_run")
         self._time.argtypes = [ctypes.c_long, ctypes.c_long, dp, dp]
         self._time.restype = ctypes.c_double
+        self._parts = getattr(self._lib, f"{n}_time_parts")
+        self._parts.argtypes = [ctypes.c_long, ctypes.c_long, dp, dp, dp]
+        self._parts.restype = ctypes.c_double
         self.par = np.ascontiguousarray(prog.par0 if par is None else par, dtype=float)
         self.x = np.ascontiguousarray(prog.x0, dtype=float).copy()
         self._y = np.zeros(prog.outputs.size)
@@ -432,6 +474,15 @@ class CStep:
         """Seconds per step of ``repeats`` passes over U, timed in C (state reset first)."""
         U = np.ascontiguousarray(np.atleast_2d(U), dtype=float)
         return float(self._time(U.shape[0], repeats, self._p(U), self._p(self.par)))
+
+    def time_parts(self, U: np.ndarray, repeats: int = 10) -> dict[str, float]:
+        """Seconds per step of each stage — ``pre``, ``qp`` (the fallback chain), ``post`` —
+        over ``repeats`` passes over U, timed in C with the clock read between the stages
+        (state reset first; the safe step of a NaN row counts as ``pre``)."""
+        U = np.ascontiguousarray(np.atleast_2d(U), dtype=float)
+        out = np.zeros(3)
+        self._parts(U.shape[0], repeats, self._p(U), self._p(self.par), self._p(out))
+        return {"pre": float(out[0]), "qp": float(out[1]), "post": float(out[2])}
 
 
 __all__ = ["generate", "build", "cached_build", "CStep", "GeneratedProgram", "BuiltProgram", "write_inputs",

@@ -219,19 +219,15 @@ def finger_torque_program(spec: FingerControllerSpec, name: str = "finger_ctrl")
     geo = P["p"]
 
     # --- pre: kinematics, Jacobians, QP data
-    newton = sym.newton_closure_function(spec.newton_iterations)
-    q, res = newton(U["q_ind"], geo, X["q"])
-    qs, ps = ca.SX.sym("qs", sysm.nq), ca.SX.sym("ps", geo.shape[0])
-    T_s = sym.tangent_function(qs, ps)
     rows = sysm.indices(joints).tolist()
     cols = [ind.index(a) for a in act_names]
-    J_s = T_s[rows, cols]
-    qi_dot_s = ca.SX.sym("qi_dot", n_ind)
-    Jdot_s = ca.reshape(ca.jtimes(ca.vec(J_s), qs, T_s @ qi_dot_s), n, n)   # dJ/dt, q̇ = T q̇_i
-    kin = ca.Function("kin", [qs, ps, qi_dot_s], [J_s, Jdot_s])
     s_qi = ca.if_else(first, fd.rest_state(U["q_ind"]), X["qi_fd"])
     qi_dot, qi_fd = fd.step_channels(s_qi, U["q_ind"])
-    J, Jdot = kin(q, geo, qi_dot)
+    # Newton from the previous configuration; T and dT/dt (q̇ = T q̇_i) from the last step's
+    # factorization of the dependent-joint Jacobian
+    closure = sym.warm_closure_function(spec.newton_iterations, tdot_columns=cols)
+    q, res, T, Tdot = closure(U["q_ind"], geo, X["q"], qi_dot)
+    J, Jdot = T[rows, cols], Tdot[rows, cols]
     q_a = q[B.i_act.tolist()]
     lo, hi = sea_bounds(q_a, P)
     R = alloc.reactions.expr(q, geo) if alloc.reactions is not None else None

@@ -36,6 +36,57 @@ def _vee_skew(R):
     return 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
 
 
+def block_solve(A, B):
+    """X = A⁻¹ B for a square SX matrix A, exploiting its block-triangular structure.
+
+    The structural block triangular form of A (Dulmage–Mendelsohn, ``Sparsity.btf``) permutes
+    A into diagonal blocks A_kk with A_kl = 0 on one side of the diagonal; then
+    X_k = A_kk⁻¹ (B_k − Σ_l A_kl X_l) block by block (substitution), each A_kk by CasADi's
+    dense symbolic QR (``casadi.solve``), 1×1 blocks by a division. Exact algebra — the
+    factorization of A is the set of factorizations of its diagonal blocks (det A = Π det A_kk) —
+    with far fewer operations than a dense QR of A when the blocks are small (a loop-closure
+    Jacobian whose loops share few coordinates: 2×2 blocks). One call with several right-hand
+    columns shares the factorization between them. Falls back to ``casadi.solve`` when A has a
+    single block or is structurally singular.
+    """
+    n = A.shape[0]
+    sp = A.sparsity()
+    if n == 0:
+        return B
+    nb, rp, cp, rb, cb, *_ = sp.btf()
+    blocks = [(list(rp[rb[k]:rb[k + 1]]), list(cp[cb[k]:cb[k + 1]])) for k in range(nb)]
+    if nb <= 1 or any(len(r) != len(c) or not r for r, c in blocks) or sum(len(r) for r, _ in blocks) != n:
+        return ca.solve(A, B)
+    col_block = np.empty(n, dtype=int)
+    for k, (_, c) in enumerate(blocks):
+        col_block[c] = k
+    rows_nz, cols_nz = sp.get_triplet()
+    deps = [set() for _ in range(nb)]
+    row_block = np.empty(n, dtype=int)
+    for k, (r, _) in enumerate(blocks):
+        row_block[r] = k
+    for i, j in zip(rows_nz, cols_nz):
+        if col_block[j] != row_block[i]:
+            deps[row_block[i]].add(int(col_block[j]))
+    if all(all(d < k for d in deps[k]) for k in range(nb)):
+        order = range(nb)
+    elif all(all(d > k for d in deps[k]) for k in range(nb)):
+        order = range(nb - 1, -1, -1)
+    else:                                      # not triangular (cannot happen for a btf)
+        return ca.solve(A, B)
+    X = [None] * n                             # solution rows, by column index of A
+    for k in order:
+        r, c = blocks[k]
+        rhs = B[r, :]
+        others = [j for l in sorted(deps[k]) for j in blocks[l][1]]
+        if others:
+            rhs = rhs - A[r, others] @ ca.vertcat(*[X[j] for j in others])
+        Xk = rhs / A[r[0], c[0]] if len(r) == 1 else ca.solve(A[r, c], rhs)
+        for a, j in enumerate(c):
+            X[j] = Xk[a, :]
+    return ca.vertcat(*X)
+
+
 class SymbolicSystem:
     """Symbolic (CasADi SX) view of a System.
 
@@ -194,6 +245,67 @@ class SymbolicSystem:
         res = ca.mmax(ca.fabs(r)) if r.shape[0] else ca.SX(0)
         return ca.Function("closure_newton", [qi, self.p, guess], [self._assemble(qi, qd), res],
                            ["q_ind", "p", "q_guess"], ["q", "residual"])
+
+    def warm_closure_function(self, iterations: int = 3, tdot_columns: list[int] | None = None) -> ca.Function:
+        """Function closure_warm(q_ind, p, q_guess, qi_dot) -> (q, ρ, T, Ṫ): the closure of a
+        controller step warm-started from the previous step's configuration, with the tangent
+        map and its time derivative from one factorization of the dependent-joint Jacobian.
+
+        ``iterations`` ≥ 1 unrolled Newton steps on the dependent coordinates q_d reach q*,
+
+            q_d ← q_d − J_d⁻¹ r(q),   J = ∂r/∂q = [J_d  J_i],
+
+        each J_d solved by :func:`block_solve` (the loop structure of J_d). At q* the residual
+        and Jacobian are evaluated once and J_d factored once for three uses: the residual
+        ρ = ‖r(q*)‖∞ [m, rad], the tangent T = ∂q/∂q_i (T_i = I, T_d = −J_d⁻¹ J_i), one more
+        Newton step to the returned q (error O(ρ²)), and, with q̇ = T q̇_i (q̇_i: qi_dot
+        [rad/s]), the time derivative of T from differentiating J T = 0 along q̇,
+
+            Ṫ_d = −J_d⁻¹ (J̇ T),   J̇ = Σ_k ∂J/∂q_k q̇_k,   Ṫ_i = 0        [1/s].
+
+        So ρ, T and Ṫ are exactly those of ``iterations`` plain Newton steps followed by
+        :attr:`tangent_function` (the guard ρ ≤ tol certifies the point of the Jacobians), the
+        configuration is one step better, and the separate tangent evaluation and every dense
+        QR factorization of J_d are saved. ``tdot_columns`` (indices into q_ind) limits Ṫ to
+        those columns (the others are 0).
+        """
+        if iterations < 1:
+            raise ValueError("warm_closure_function needs at least one Newton step")
+        nq, ni, nd = self.system.nq, len(self.i_ind), len(self.i_dep)
+        dep, ind = self.i_dep.tolist(), self.i_ind.tolist()
+        tc = list(range(ni)) if tdot_columns is None else [int(c) for c in tdot_columns]
+        qs, ps = ca.SX.sym("q", nq), ca.SX.sym("p", self.p.shape[0])
+        qdot_s, seeds = ca.SX.sym("qdot", nq), ca.SX.sym("seeds", nq, len(tc))
+        r = self.residual_expr(qs, ps)
+        Jr = ca.jacobian(r, qs)
+        lin = ca.Function("closure_linearization", [qs, ps], [r, Jr[:, dep], Jr[:, ind]])
+        jdot_t = ca.Function("closure_jdot_t", [qs, ps, qdot_s, seeds], [ca.jtimes(Jr, qs, qdot_s) @ seeds])
+        qi = ca.SX.sym("q_ind", ni)
+        guess = ca.SX.sym("q_guess", nq)
+        qi_dot = ca.SX.sym("qi_dot", ni)
+        qd = guess[dep]
+        for it in range(iterations + 1):
+            q_star = self._assemble(qi, qd)
+            rk, Jd, Ji = lin(q_star, self.p)
+            if it < iterations:
+                qd = qd - block_solve(Jd, rk)
+        T = ca.SX.zeros(nq, ni)
+        Tdot = ca.SX.zeros(nq, ni)
+        for k, i in enumerate(ind):
+            T[i, k] = 1
+        if nd:
+            sol = block_solve(Jd, ca.horzcat(rk, Ji))        # one factorization: step and tangent
+            qd = qd - sol[:, 0]
+            for k, i in enumerate(dep):
+                T[i, :] = -sol[k, 1:]
+            Tdd = -block_solve(Jd, jdot_t(q_star, self.p, T @ qi_dot, T[:, tc]))
+            for k, i in enumerate(dep):
+                for a, c in enumerate(tc):
+                    Tdot[i, c] = Tdd[k, a]
+        q = self._assemble(qi, qd)
+        res = ca.mmax(ca.fabs(rk)) if rk.shape[0] else ca.SX(0)
+        return ca.Function("closure_warm", [qi, self.p, guess, qi_dot], [q, res, T, Tdot],
+                           ["q_ind", "p", "q_guess", "qi_dot"], ["q", "residual", "T", "Tdot"])
 
     @cached_property
     def tangent_function(self) -> ca.Function:
