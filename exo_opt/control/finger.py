@@ -6,8 +6,10 @@ Both run at a fixed rate (500 Hz in the seed) as :class:`~exo_opt.control.progra
 **Finger-joint controller** (one step; J = ∂θ_f/∂q_a, J̇ its time derivative):
 
 1. closure of the loops from the measured independent exoskeleton angles (unrolled Newton
-   from the previous step's configuration, :mod:`exo_opt.model.symbolic`), J from the implicit
-   function theorem, J̇ = Σ_k ∂J/∂q_k q̇_k with q̇ = T q̇_i (q̇_i: filtered derivative);
+   from the previous step's configuration, block-triangular solves of the dependent-joint
+   Jacobian, :meth:`~exo_opt.model.symbolic.SymbolicSystem.warm_closure_function`), J from the
+   implicit function theorem and J̇ = Σ_k ∂J/∂q_k q̇_k with q̇ = T q̇_i (q̇_i: filtered
+   derivative), both from the factorization of the last Newton step;
 2. allocation QP (:class:`~exo_opt.allocation.finger.FingerAllocation`): desired finger
    torques τ_d → closest feasible τ_f* under SEA torque, motor-angle and (optional)
    reaction-force limits; SEA torques τ_s* = Jᵀ τ_f* (Yun eq. 10);
@@ -29,7 +31,9 @@ Both run at a fixed rate (500 Hz in the seed) as :class:`~exo_opt.control.progra
 desired exoskeleton torques clipped to the SEA box, e = τ_s* − τ_s, ė filtered.
 
 Safety: NaN measurements hold the last command (flag); a closure that does not converge or
-a (near) singular J holds the last command and keeps the last good configuration (flags).
+a (near) singular J holds the last command (flags) while the closure guess moves on when the
+Newton steps made progress (residual below 1e-3 or halved), so a jump of the measured angles
+is recovered over a few steps.
 """
 
 from __future__ import annotations
@@ -80,8 +84,9 @@ class FingerControllerSpec:
     or per SEA); gains: PIDGains; dt: sample time [s]; joints: controlled finger joints
     (default: first limb joints); reaction_joints/reaction_max [N]: optional QP bounds;
     zero_angles: exoskeleton angles at motor zero (default: the reference configuration);
-    newton_iterations: closure iterations per step; closure_tol: residual above which the
-    step holds [m, rad]; qp: OSQP settings; qp_solver: ``"auto"`` (the dense active-set
+    newton_iterations: Newton steps per control step before the residual check and the
+    Jacobians (one more step, from the same factorization, refines the configuration);
+    closure_tol: residual above which the step holds [m, rad]; qp: OSQP settings; qp_solver: ``"auto"`` (the dense active-set
     solver when the allocation QP is small — it always is without a large reaction-force
     set), ``"active_set"`` or ``"osqp"``.
     """
@@ -226,14 +231,14 @@ def finger_torque_program(spec: FingerControllerSpec, name: str = "finger_ctrl")
     # Newton from the previous configuration; T and dT/dt (q̇ = T q̇_i) from the last step's
     # factorization of the dependent-joint Jacobian
     closure = sym.warm_closure_function(spec.newton_iterations, tdot_columns=cols)
-    q, res, T, Tdot = closure(U["q_ind"], geo, X["q"], qi_dot)
+    q, res, T, Tdot, res0 = closure(U["q_ind"], geo, X["q"], qi_dot)
     J, Jdot = T[rows, cols], Tdot[rows, cols]
     q_a = q[B.i_act.tolist()]
     lo, hi = sea_bounds(q_a, P)
     R = alloc.reactions.expr(q, geo) if alloc.reactions is not None else None
     Pm, qv, A, l, ub = alloc.qp_expr(J, R, U["tau_d"], lo, hi, P)
     qp_vals = alloc.qp_values(Pm, qv, A, l, ub)
-    aux = ca.vertcat(q, res, ca.vec(J), ca.vec(Jdot), lo, hi, qi_fd)
+    aux = ca.vertcat(q, res, ca.vec(J), ca.vec(Jdot), lo, hi, qi_fd, res0)
     pre = ca.Function(f"{name}_pre", [u, x, p], [*qp_vals, aux], ["u", "x", "par"],
                       ["Px", "qv", "Ax", "l", "ub", "aux"], {"cse": True})
 
@@ -250,7 +255,7 @@ def finger_torque_program(spec: FingerControllerSpec, name: str = "finger_ctrl")
 
     q_p, res_p = take(sysm.nq), take(1)[0]
     J_p, Jdot_p = ca.reshape(take(n * n), n, n), ca.reshape(take(n * n), n, n)
-    lo_p, hi_p, qi_fd_p = take(n), take(n), take(n_ind)
+    lo_p, hi_p, qi_fd_p, res0_p = take(n), take(n), take(n_ind), take(1)[0]
     osqp_st = s[0]
     st = ca.if_else(osqp_st == 1, 0, ca.if_else(ca.logic_or(osqp_st == 2, osqp_st == 7), 2,
                                                 ca.if_else(ca.logic_or(osqp_st == 3, osqp_st == 4), 1, 3)))
@@ -282,9 +287,11 @@ def finger_torque_program(spec: FingerControllerSpec, name: str = "finger_ctrl")
                           + FLAG_SATURATED * stages["sat"]))
     x_good = state.join({"q": q_p, "qi_fd": qi_fd_p, "qt": stages["q_tilde"], "qtd_fd": stages["qtd_fd"],
                          "err_fd": stages["err_fd"], "integ": stages["integ"], "u_prev": u_cmd, "init": 1})
-    # holding: keep every state but move the closure guess on (the next step's Newton
-    # continues from here, so a large jump is recovered within a few steps)
-    q_keep = ca.if_else(res_p < 1e-3, q_p, X["q"])
+    # holding: keep every state but move the closure guess on when the Newton steps got
+    # close (residual < 1e-3) or at least halved the residual of the guess — the next step
+    # continues from there, so a large jump is recovered within a few steps; a diverging
+    # iteration is dropped
+    q_keep = ca.if_else(ca.logic_or(res_p < 1e-3, res_p < 0.5 * res0_p), q_p, X["q"])
     x_hold = state.join({**X, "q": q_keep, "u_prev": u_hold})
     x_next = ca.if_else(hold, x_hold, x_good)
     y = outputs.join({"phi_cmd": u_cmd, "tau_f": tau_f, "tau_sea": tau_s, "tau_f_est": tau_f_est,

@@ -247,7 +247,7 @@ class SymbolicSystem:
                            ["q_ind", "p", "q_guess"], ["q", "residual"])
 
     def warm_closure_function(self, iterations: int = 3, tdot_columns: list[int] | None = None) -> ca.Function:
-        """Function closure_warm(q_ind, p, q_guess, qi_dot) -> (q, ρ, T, Ṫ): the closure of a
+        """Function closure_warm(q_ind, p, q_guess, qi_dot) -> (q, ρ, T, Ṫ, ρ₀): the closure of a
         controller step warm-started from the previous step's configuration, with the tangent
         map and its time derivative from one factorization of the dependent-joint Jacobian.
 
@@ -266,8 +266,9 @@ class SymbolicSystem:
         So ρ, T and Ṫ are exactly those of ``iterations`` plain Newton steps followed by
         :attr:`tangent_function` (the guard ρ ≤ tol certifies the point of the Jacobians), the
         configuration is one step better, and the separate tangent evaluation and every dense
-        QR factorization of J_d are saved. ``tdot_columns`` (indices into q_ind) limits Ṫ to
-        those columns (the others are 0).
+        QR factorization of J_d are saved. ρ₀ = ‖r‖∞ at the guess (its dependent coordinates
+        with the new q_ind) tells whether the steps made progress. ``tdot_columns`` (indices
+        into q_ind) limits Ṫ to those columns (the others are 0).
         """
         if iterations < 1:
             raise ValueError("warm_closure_function needs at least one Newton step")
@@ -287,6 +288,8 @@ class SymbolicSystem:
         for it in range(iterations + 1):
             q_star = self._assemble(qi, qd)
             rk, Jd, Ji = lin(q_star, self.p)
+            if it == 0:
+                r0 = rk
             if it < iterations:
                 qd = qd - block_solve(Jd, rk)
         T = ca.SX.zeros(nq, ni)
@@ -304,8 +307,9 @@ class SymbolicSystem:
                     Tdot[i, c] = Tdd[k, a]
         q = self._assemble(qi, qd)
         res = ca.mmax(ca.fabs(rk)) if rk.shape[0] else ca.SX(0)
-        return ca.Function("closure_warm", [qi, self.p, guess, qi_dot], [q, res, T, Tdot],
-                           ["q_ind", "p", "q_guess", "qi_dot"], ["q", "residual", "T", "Tdot"])
+        res0 = ca.mmax(ca.fabs(r0)) if r0.shape[0] else ca.SX(0)
+        return ca.Function("closure_warm", [qi, self.p, guess, qi_dot], [q, res, T, Tdot, res0],
+                           ["q_ind", "p", "q_guess", "qi_dot"], ["q", "residual", "T", "Tdot", "residual_guess"])
 
     @cached_property
     def tangent_function(self) -> ca.Function:
