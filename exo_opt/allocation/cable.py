@@ -126,6 +126,10 @@ class TensionDistribution:
         self.primary = QP(nc, nc, self.settings, name="cable tensions (null space)")
         self.fallback = QP(nc, nc, self.settings, P_pattern=np.ones((nc, nc), bool),
                            A_pattern=np.eye(nc, dtype=bool), name="least-violating cable tensions")
+        #: the primary QP with its equality rows (patterns only; the dense active-set form)
+        self.direct = QP(nc, nj + nc, self.settings, P_pattern=np.eye(nc, dtype=bool),
+                         A_pattern=np.vstack([np.ones((nj, nc), bool), np.eye(nc, dtype=bool)]),
+                         name="cable tensions (equality rows)")
         As, ts, tp, ps = (ca.SX.sym("A", nj, nc), ca.SX.sym("tau", nj), ca.SX.sym("t_prev", nc),
                           ca.SX.sym("par", self.params.size))
         self.qp_function = ca.Function("tension_qps", [As, ts, tp, ps], self.qp_expr(As, ts, tp, self.params.split(ps)))
@@ -160,6 +164,28 @@ class TensionDistribution:
             out += [ca.vertcat(*[Pm[int(i), int(j)] for i, j in zip(qp.P_rows, qp.P_cols)]), qv,
                     ca.vertcat(*[Am[int(i), int(j)] for i, j in zip(qp.A_rows, qp.A_cols)]), l, u]
         return out + [tp, ca.vec(PN)]
+
+    def direct_qp_expr(self, A, tau, t_prev, P: dict) -> list:
+        """The primary QP written with its equality rows, in the scaled tensions z = t / t_s
+        and in the pattern order of :attr:`direct` — for an exact (active-set) solver, which
+        needs neither the null-space projection nor its regularization:
+
+            minimize   ½ (1 + w_r) ‖z‖² − w_r z_prevᵀ z
+            subject to (t_s A) z = τ,   t_lo / t_s ≤ z ≤ t_hi / t_s
+
+        (rows: the n_j torque equalities, then the n_c tension bounds). Returns
+        [Px, q, Ax, l, u]; the least-violating QP is the one of :meth:`qp_expr`."""
+        nc, nj = self.nc, self.nj
+        ts = P["t_scale"]
+        lo = ca.fmax(P["t_min"], P["pretension"]) / ts
+        hi = P["t_max"] / ts
+        As = A * ts
+        Pm = (1 + P["w_rate"]) * ca.DM.eye(nc)
+        Am = ca.vertcat(As, ca.DM.eye(nc))
+        qp = self.direct
+        return [ca.vertcat(*[Pm[int(i), int(j)] for i, j in zip(qp.P_rows, qp.P_cols)]), -P["w_rate"] * t_prev / ts,
+                ca.vertcat(*[Am[int(i), int(j)] for i, j in zip(qp.A_rows, qp.A_cols)]),
+                ca.vertcat(tau, lo), ca.vertcat(tau, hi)]
 
     # ------------------------------------------------------------------ solve
     def solve(self, A: np.ndarray, tau, t_prev: np.ndarray | None = None) -> TensionResult:

@@ -1,6 +1,7 @@
 """Allocation, controller and torque-map benchmarks (targets: finger control step
 ≤ 20 µs in Python and ≤ 3 µs as generated C; cable tension QP ≥ 1.5× faster than the fastest
-competitor from Python and ≤ 2 µs per QP in C; a 101×101 finger torque map ≤ 2 s).
+competitor from Python and ≤ 2 µs per QP in C, and the generated tension controller step
+≤ 2 µs; a 101×101 finger torque map ≤ 2 s).
 
 Baselines, measured in the same run: for the tension QP every installed dense/sparse QP
 solver a user would pick (:mod:`exo_opt.bench.competitors`: DAQP, proxsuite, quadprog,
@@ -188,10 +189,15 @@ def cases(quick: bool) -> list[BenchCase]:
             if k > 2:
                 diffs.append(np.max(np.abs(ts - Y[k, sl])))
         co = CStep(cached_build(replace(prog, qp_solver="osqp")))
+        parts = cs.time_parts(U, 10)
         info = {"steps": len(U), "timing": "loop inside the generated C, one ctypes call per pass",
                 "max_diff": f"{max(diffs):.1e} N m (SEA torques, after the first 3 steps)",
                 "QP solver": f"{prog.qp_solver} (dense dual active set compiled into the step)",
                 "c_loop_us (clock_gettime in C)": f"{1e6 * cs.time_per_step(U, 10):.2f}",
+                "stages pre / QP / post, µs (clock read between them)":
+                    " / ".join(f"{1e6 * parts[k]:.2f}" for k in ("pre", "qp", "post")),
+                "pre operations (CasADi)": prog.pre.n_instructions(),
+                "compiler flags": "-O2 (the default build)",
                 "previous generated step (OSQP embedded), c_loop_us": f"{1e6 * co.time_per_step(U, 10):.2f}"}
 
         def run_base():
@@ -244,14 +250,41 @@ def cases(quick: bool) -> list[BenchCase]:
         ast = ActiveSetTensions.like(dist)
         _, T = ast.time_sequence(U, 1)
         name, run_base, diff, info = _cable_competitors(dist, As, taus, T, quick, state)
-        cs = CStep(cached_build(prob.program()))
         reps = 20 if quick else 100
         info.update({"steps": len(U), "baseline (fastest competitor, from Python)": name,
                      "max_diff": f"{diff:.1e} N (tensions, vs {name})",
                      "timing": "the whole sequence solved in C, one ctypes call per pass",
                      "c_loop_us (clock_gettime in C)": f"{1e6 * ast.time_sequence(U, reps)[0]:.2f}",
-                     "generated OSQP controller (codegen), c_loop_us": f"{1e6 * cs.time_per_step(U, 10):.2f}"})
+                     "generated controller step (cable_tension_controller_c)": "see that case"})
         return (lambda: ast.time_sequence(U, 1)), run_base, info
+
+    def cable_controller_c():
+        from exo_opt.control.cable_tension import cable_tension_program
+        from exo_opt.control.codegen import CStep, cached_build
+
+        prob, U, As, taus = _cable_sequence(n_cable)
+        dist = prob.distribution
+        prog = prob.program()
+        cs = CStep(cached_build(prog))
+        Y = cs.run(U)
+        T = Y[:, prog.outputs.slice("t")]
+        name, run_base, diff, info = _cable_competitors(dist, As, taus, T, quick, state)
+        osqp_prog = cable_tension_program(dist, None, f"{prog.name}_osqp", qp_solver="osqp")
+        co = CStep(cached_build(osqp_prog))
+        To = co.run(U)[:, prog.outputs.slice("t")]
+        parts = cs.time_parts(U, 10)
+        qps = 1.0 + np.mean(Y[:, prog.outputs.slice("status")] == 1)     # least-violating steps run two QPs
+        info.update({"steps": len(U), "baseline (fastest competitor, from Python)": name,
+                     "max_diff": f"{diff:.1e} N (tensions, vs {name})",
+                     "timing": "the generated controller step (pre, QP chain, post) in a loop inside C, "
+                               "one ctypes call per pass; per step",
+                     "QP solver": f"{prog.qp_solver} (direct form: {prog.qps[0].n} tensions, {prog.qps[0].m} rows)",
+                     "QPs per step (mean)": f"{qps:.2f}",
+                     "stages pre / QP / post, µs (clock read between them)":
+                         " / ".join(f"{1e6 * parts[k]:.2f}" for k in ("pre", "qp", "post")),
+                     "previous generated controller (OSQP null-space form), c_loop_us":
+                         f"{1e6 * co.time_per_step(U, 10):.2f}, max |t - t(active set)| {np.max(np.abs(To - T)):.1e} N"})
+        return (lambda: cs.run(U)), run_base, info
 
     def torque_map():
         from exo_opt.problems import load_problem
@@ -288,6 +321,9 @@ def cases(quick: bool) -> list[BenchCase]:
                   goal=Goal(min_ratio=1.5)),
         BenchCase("cable_tension_qp_c", "fastest of DAQP, proxsuite, quadprog, OSQP, SLSQP from Python",
                   cable_c, repeats=3 if quick else 5, unit_scale=n_cable, goal=Goal(max_s=2e-6)),
+        BenchCase("cable_tension_controller_c", "fastest of DAQP, proxsuite, quadprog, OSQP, SLSQP from Python "
+                  "(the QP alone)", cable_controller_c, repeats=3 if quick else 5, unit_scale=n_cable,
+                  goal=Goal(max_s=2e-6)),
         BenchCase("finger_torque_map", "per point: scipy fsolve closure + numpy Jacobian/limits + Pinocchio "
                   "RNEA statics", torque_map, repeats=1, goal=None if quick else Goal(max_s=2.0),
                   warmup=not quick,  # quick: the baseline map runs once (facts from the timed calls)

@@ -1,15 +1,20 @@
 """Cable tension controller step: joint torques → cable tensions every sample (generated C).
 
 The :class:`~exo_opt.allocation.cable.TensionDistribution` as a
-:class:`~exo_opt.control.program.StepProgram`: the null-space tension QP, then (only when it
-is primary infeasible) the least-violating QP, warm-started from the previous sample and
-with the tension-rate term on the previous tensions (state). The structure matrix either
+:class:`~exo_opt.control.program.StepProgram`: the tension QP, then (only when it is primary
+infeasible) the least-violating QP, warm-started from the previous sample and with the
+tension-rate term on the previous tensions (state). The QP solver is chosen per size
+(``qp_solver = "auto"``): the dense dual active-set method with the torque equalities kept as
+rows (:meth:`~exo_opt.allocation.cable.TensionDistribution.direct_qp_expr`, exact, the form of
+:class:`~exo_opt.allocation.dense_qp.ActiveSetTensions`) when both QPs fit its limits (n_c ≤ 16
+cables, n_j + n_c ≤ 64 rows), else OSQP on the null-space form (``"osqp"``, also on request). The structure matrix either
 comes in with the measurements (``u = [A (column-major), τ]``, the structure-matrix
 interface) or is computed inside from the joint angles by a
 :class:`~exo_opt.allocation.structure.CableStructure` (``u = [q, τ]``).
 
 Outputs: tensions t [N], the delivered torque A t [N·m], the torque residual ‖A t − τ‖∞,
-the :class:`~exo_opt.allocation.qp.SolveStatus`, ADMM iterations and flags. NaN
+the :class:`~exo_opt.allocation.qp.SolveStatus`, the QP iterations (ADMM iterations with
+OSQP, active-set changes with the dense solver) and flags. NaN
 measurements or a failed QP hold the previous tensions.
 """
 
@@ -20,6 +25,7 @@ import casadi as ca
 from exo_opt.allocation.cable import TensionDistribution
 from exo_opt.allocation.structure import CableStructure
 from exo_opt.control.program import StepProgram
+from exo_opt.errors import ProblemError
 from exo_opt.signals.layout import Field, Layout
 
 FLAG_NAN = 1
@@ -30,9 +36,18 @@ FLAGS = {FLAG_NAN: "nan_input_held", FLAG_INFEASIBLE: "wrench_infeasible_least_v
 
 
 def cable_tension_program(dist: TensionDistribution, structure: CableStructure | None = None,
-                          name: str = "cable_tension") -> StepProgram:
-    """The tension distribution as a step program (see module docstring)."""
+                          name: str = "cable_tension", qp_solver: str = "auto") -> StepProgram:
+    """The tension distribution as a step program (see module docstring); qp_solver:
+    ``"auto"``, ``"active_set"`` or ``"osqp"``."""
+    from exo_opt.allocation.dense_qp import MMAX, NMAX
+    from exo_opt.control.program import QP_SOLVERS
+
     nj, nc = dist.nj, dist.nc
+    if qp_solver not in ("auto", *QP_SOLVERS):
+        raise ProblemError(f"{name}: unknown QP solver '{qp_solver}' (valid: auto, {', '.join(QP_SOLVERS)})")
+    if qp_solver == "auto":
+        qp_solver = "active_set" if nc <= NMAX and nj + nc <= MMAX else "osqp"
+    direct = qp_solver == "active_set"
     if structure is not None:
         sysm = structure.system
         u_fields = [Field("q", sysm.nq, 0.0, "rad", labels=list(sysm.coordinate_names), doc="joint angles")]
@@ -51,7 +66,7 @@ def cable_tension_program(dist: TensionDistribution, structure: CableStructure |
         Field("tau_out", nj, 0.0, "N m", labels=dist.joints, doc="delivered joint torques A t"),
         Field("residual", 1, 0.0, "N m", doc="max |A t - tau|"),
         Field("status", 1, 0.0, "-", doc="SolveStatus"),
-        Field("qp_iter", 1, 0.0, "-", doc="ADMM iterations"),
+        Field("qp_iter", 1, 0.0, "-", doc="QP iterations (ADMM or active-set changes)"),
         Field("flags", 1, 0.0, "-", doc="bit mask, see FLAGS"),
     ], "tension output")
     u, x, p = ca.SX.sym("u", inputs.size), ca.SX.sym("x", state.size), ca.SX.sym("par", params.size)
@@ -59,6 +74,9 @@ def cable_tension_program(dist: TensionDistribution, structure: CableStructure |
     A = structure.expr(U["q"], P["p"]) if structure is not None else ca.reshape(U["A"], nj, nc)
     data = dist.qp_expr(A, U["tau"], X["t_prev"], P)
     tp, pn = data[10], data[11]
+    if direct:                                 # z = t / t_scale in both QPs
+        data = dist.direct_qp_expr(A, U["tau"], X["t_prev"], P) + data[5:10]
+        tp, pn = ca.DM.zeros(nc), ca.DM.zeros(nc * nc)
     aux = ca.vertcat(tp, pn, ca.vec(A))
     pre = ca.Function(f"{name}_pre", [u, x, p], [*data[:10], aux], ["u", "x", "par"],
                       ["Px0", "q0", "Ax0", "l0", "u0", "Px1", "q1", "Ax1", "l1", "u1", "aux"], {"cse": True})
@@ -70,7 +88,7 @@ def cable_tension_program(dist: TensionDistribution, structure: CableStructure |
     ok1 = ca.logic_or(ca.logic_or(st1 == 1, st1 == 2), st1 == 7)
     ts = P["t_scale"][0]
     lo, hi = ca.fmax(P["t_min"], P["pretension"]), P["t_max"]
-    t_raw = ca.if_else(prim_inf, ts * z, ts * (tp_a + PN_a @ z))
+    t_raw = ts * z if direct else ca.if_else(prim_inf, ts * z, ts * (tp_a + PN_a @ z))
     failed = ca.if_else(prim_inf, ca.logic_not(ok1), ca.logic_not(ok0))
     t = ca.if_else(failed, X["t_prev"], ca.fmin(ca.fmax(t_raw, lo), hi))
     tau_out = A_a @ t
@@ -86,4 +104,5 @@ def cable_tension_program(dist: TensionDistribution, structure: CableStructure |
     safe = ca.Function(f"{name}_safe", [x, p], [y_safe, x], ["x", "par"], ["y", "x_next"])
     par0 = params.vector()
     return StepProgram(name, inputs, state, params, outputs, post, safe, pre=pre,
-                       qps=[dist.primary, dist.fallback], par0=par0, flags=dict(FLAGS))
+                       qps=[dist.direct if direct else dist.primary, dist.fallback], par0=par0, flags=dict(FLAGS),
+                       qp_solver=qp_solver)

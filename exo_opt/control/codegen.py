@@ -21,9 +21,10 @@ Generated into one folder:
   ``step`` does exactly what :class:`~exo_opt.control.program.PythonStep` does: NaN check →
   ``safe``; else ``pre`` → QP fallback chain → ``post``. ``time_run`` times ``repeats``
   passes over U inside C (``clock_gettime``) and returns seconds per step; ``time_parts``
-  does the same with the clock read around each stage and writes the seconds per step of
-  ``pre``, the QP chain and ``post`` into ``parts[3]`` (the four clock reads per step,
-  ~20-30 ns each, are inside the stages' times);
+  runs ``repeats`` passes with the clock read around each stage and writes the seconds per
+  step of ``pre``, the QP chain and ``post`` of the fastest pass into ``parts[3]`` (the
+  four clock reads per step, ~20-30 ns each, are inside the stages' times; the state runs
+  on across passes);
 * ``<name>_harness.c`` — a plain C ``main``: ``harness INPUTS.csv OUTPUTS.csv [REPEATS]``
   reads recorded measurements (CSV with a header row, one step per row, ``nan`` allowed),
   runs the controller with the default parameters and writes the outputs (``%.17g``), then
@@ -255,19 +256,24 @@ static double {name}_dt(const struct timespec* a, const struct timespec* b) {{
 }}
 
 double {name}_time_parts(long n, long repeats, const double* U, const double* par, double* parts) {{
-  double x[{max(NX, 1)}], y[{NY}];
+  double x[{max(NX, 1)}], y[{NY}], best = -1.0;
   struct timespec ts[4];
   long r, i;
   parts[0] = parts[1] = parts[2] = 0.0;
   {name}_reset(x);
-  for (r = 0; r < repeats; ++r)
+  for (r = 0; r < repeats; ++r) {{      /* the fastest pass: a preempted pass does not count */
+    double sum[3] = {{0.0, 0.0, 0.0}};
     for (i = 0; i < n; ++i) {{
       {name}_step_impl(U + i * {NU}, x, par, y, ts);
-      parts[0] += {name}_dt(ts, ts + 1);
-      parts[1] += {name}_dt(ts + 1, ts + 2);
-      parts[2] += {name}_dt(ts + 2, ts + 3);
+      sum[0] += {name}_dt(ts, ts + 1);
+      sum[1] += {name}_dt(ts + 1, ts + 2);
+      sum[2] += {name}_dt(ts + 2, ts + 3);
     }}
-  for (i = 0; i < 3; ++i) parts[i] /= (double)(n * repeats);
+    if (best < 0.0 || sum[0] + sum[1] + sum[2] < best) {{
+      best = sum[0] + sum[1] + sum[2];
+      for (i = 0; i < 3; ++i) parts[i] = sum[i] / (double)(n > 0 ? n : 1);
+    }}
+  }}
   return parts[0] + parts[1] + parts[2];
 }}
 
@@ -477,8 +483,8 @@ class CStep:
 
     def time_parts(self, U: np.ndarray, repeats: int = 10) -> dict[str, float]:
         """Seconds per step of each stage — ``pre``, ``qp`` (the fallback chain), ``post`` —
-        over ``repeats`` passes over U, timed in C with the clock read between the stages
-        (state reset first; the safe step of a NaN row counts as ``pre``)."""
+        in the fastest of ``repeats`` passes over U, timed in C with the clock read between
+        the stages (state reset first; the safe step of a NaN row counts as ``pre``)."""
         U = np.ascontiguousarray(np.atleast_2d(U), dtype=float)
         out = np.zeros(3)
         self._parts(U.shape[0], repeats, self._p(U), self._p(self.par), self._p(out))

@@ -8,7 +8,9 @@
  * right-hand side b_i (n_i'x = b_i on the active set): equality row e: (Ae[e], be[e]);
  * lower bound of x_j: (e_j, lo_j); upper bound: (-e_j, -hi_j). Stationarity:
  * Hx + f = sum_i n_i u_i with u_i >= 0 for the bounds. The active normals stay linearly
- * independent; their count k <= n.
+ * independent; their count k <= n (a bound whose normal has less than ~3e-5 of its H^-1
+ * norm outside their span, z'n_p <= 1e-9 n_p'H^-1 n_p, counts as dependent: a nearly
+ * singular active set would return garbage).
  *
  * ws[j] (in/out): 0 free, 1 at lower bound, 2 at upper bound - the warm start; dropped
  * bound by bound (most negative multiplier first) until the start is dual feasible.
@@ -182,7 +184,7 @@ int exo_dqp_solve(int n, int me, const double* H, const double* f, const double*
       kdrop = -1;
       for (a = me; a < w.k; ++a)
         if (r[a] > 1e-14 && w.u[a] / r[a] < t1) { t1 = w.u[a] / r[a]; kdrop = a; }
-      if (zn <= 1e-12 * nHn) {        /* n_p depends on the active normals: dual step */
+      if (zn <= 1e-9 * nHn) {         /* n_p depends on the active normals: dual step */
         if (kdrop < 0) { status = 1; goto done; }
         for (a = 0; a < w.k; ++a) w.u[a] -= t1 * r[a];
         up += t1;

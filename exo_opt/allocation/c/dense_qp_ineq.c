@@ -14,8 +14,14 @@
  * iteration cap and the tolerance. The active normals stay linearly independent (k <= n);
  * every factorization of M = N'H^-1 N is recomputed densely (k <= 16: a few hundred flops).
  *
+ * A half-space whose normal has less than ~3e-5 of its (H^-1) norm outside the span of the
+ * active normals (z'n_p <= 1e-9 n_p'H^-1 n_p) counts as dependent on them, and the solution
+ * is checked against every row (1e3 tol, relative): a nearly singular active set cannot
+ * return a "solved" point that violates a row.
+ *
  * Status: 0 solved, 1 primal infeasible, 2 iteration cap reached (x is the last dual-
- * feasible iterate), 3 failed (H not positive definite or dependent equality rows),
+ * feasible iterate), 3 failed (H not positive definite, dependent equality rows or a
+ * numerically singular active set),
  * 4 invalid input (NaN, l > u, sizes).  y: row multipliers in OSQP's sign convention
  * (Hx + f + A'y = 0; y_i > 0 at an upper bound, < 0 at a lower bound).
  */
@@ -239,7 +245,7 @@ int exo_dqpg_solve(exo_dqpg_work* w, const double* H, const double* f, const dou
       kdrop = -1;
       for (a = 0; a < w->k; ++a)
         if (!w->eq[a] && r[a] > 1e-14 && w->w[a] / r[a] < t1) { t1 = w->w[a] / r[a]; kdrop = a; }
-      if (zn <= 1e-12 * nHn) {        /* n_p depends on the active normals: dual step only */
+      if (zn <= 1e-9 * nHn) {         /* n_p depends on the active normals: dual step only */
         if (kdrop < 0) { status = 1; goto done; }
         for (a = 0; a < w->k; ++a) w->w[a] -= t1 * r[a];
         wp += t1;
@@ -263,6 +269,14 @@ int exo_dqpg_solve(exo_dqpg_work* w, const double* H, const double* f, const dou
     }
   }
   g_eqp(w, f, A, l, u, x);           /* x and w from the final active set */
+  for (i = 0; i < m; ++i) {          /* a numerically singular active set shows as a violated row */
+    double s = 0.0;
+    for (j = 0; j < n; ++j) s += A[i * n + j] * x[j];
+    if (s < l[i] - 1e3 * w->tol * (1.0 + fabs(l[i])) || s > u[i] + 1e3 * w->tol * (1.0 + fabs(u[i]))) {
+      status = 3;
+      break;
+    }
+  }
 done:
   for (i = 0; i < m; ++i) { w->ws[i] = 0; y[i] = 0.0; }
   for (a = 0; a < w->k; ++a) {
