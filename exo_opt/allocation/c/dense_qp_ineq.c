@@ -34,7 +34,7 @@
 #define DQPG_INF 1e19
 
 typedef struct {
-  int n, m, max_iter, iters, h_ready, nnz_P, nnz_A;
+  int n, m, max_iter, iters, h_ready, h_diag, nnz_P, nnz_A;
   double tol;
   int P_row[DQPG_NMAX * DQPG_NMAX], P_col[DQPG_NMAX * DQPG_NMAX];
   int A_row[DQPG_MMAX * DQPG_NMAX], A_col[DQPG_MMAX * DQPG_NMAX];
@@ -74,8 +74,23 @@ static int g_hessian(exo_dqpg_work* w, const double* H) {
     }
   }
   memcpy(w->H, H, sizeof(double) * n * n);
+  w->h_diag = diag;
   w->h_ready = 1;
   return 0;
+}
+
+/* out = H^-1 v (n entries; the diagonal of H^-1 alone when H is diagonal) */
+static void g_hinv(const exo_dqpg_work* w, const double* v, double* out) {
+  int n = w->n, i, j;
+  if (w->h_diag) {
+    for (i = 0; i < n; ++i) out[i] = w->Hi[i * n + i] * v[i];
+    return;
+  }
+  for (i = 0; i < n; ++i) {
+    double s = 0.0;
+    for (j = 0; j < n; ++j) s += w->Hi[i * n + j] * v[j];
+    out[i] = s;
+  }
 }
 
 /* normal and rhs of half-space id = 2 row + side (side 0 lower, 1 upper) */
@@ -96,11 +111,7 @@ static int g_factor(exo_dqpg_work* w, const double* A, const double* l, const do
   for (a = 0; a < k; ++a) {
     double* col = w->N + a * n;
     g_normal(w, A, l, u, w->act[a], col);
-    for (i = 0; i < n; ++i) {
-      double s = 0.0;
-      for (j = 0; j < n; ++j) s += w->Hi[i * n + j] * col[j];
-      w->HN[a * n + i] = s;
-    }
+    g_hinv(w, col, w->HN + a * n);
   }
   for (a = 0; a < k; ++a)
     for (b = 0; b <= a; ++b) {
@@ -116,11 +127,7 @@ static void g_eqp(exo_dqpg_work* w, const double* f, const double* A, const doub
                   double* x) {
   int n = w->n, k = w->k, a, i, j;
   double Hf[DQPG_NMAX], v[DQPG_NMAX];
-  for (i = 0; i < n; ++i) {
-    double s = 0.0;
-    for (j = 0; j < n; ++j) s += w->Hi[i * n + j] * f[j];
-    Hf[i] = s;
-  }
+  g_hinv(w, f, Hf);
   for (a = 0; a < k; ++a) {
     double s = g_normal(w, A, l, u, w->act[a], v);
     for (i = 0; i < n; ++i) s += w->N[a * n + i] * Hf[i];
@@ -186,15 +193,18 @@ int exo_dqpg_solve(exo_dqpg_work* w, const double* H, const double* f, const dou
   w->k = 0;
   for (i = 0; i < m && w->k < n; ++i)
     if (l[i] == u[i] && l[i] > -DQPG_INF && u[i] < DQPG_INF) { w->act[w->k] = 2 * i; w->eq[w->k++] = 1; }
-  {
+  {                                  /* one factorization when the warm rows are independent */
     int ke = w->k;
-    if (g_factor(w, A, l, u)) { status = 3; goto fail; }
     for (i = 0; i < m && w->k < n; ++i) {
       if (l[i] == u[i]) continue;
       if (w->ws[i] == 1 && l[i] > -DQPG_INF) { w->act[w->k] = 2 * i; w->eq[w->k++] = 0; }
       else if (w->ws[i] == 2 && u[i] < DQPG_INF) { w->act[w->k] = 2 * i + 1; w->eq[w->k++] = 0; }
     }
-    if (w->k > ke && g_factor(w, A, l, u)) { w->k = ke; g_factor(w, A, l, u); }
+    if (g_factor(w, A, l, u)) {
+      if (w->k == ke) { status = 3; goto fail; }
+      w->k = ke;                     /* the warm rows are dropped; the equalities alone */
+      if (g_factor(w, A, l, u)) { status = 3; goto fail; }
+    }
   }
   g_eqp(w, f, A, l, u, x);
   for (;;) {                          /* dual feasibility of the warm start */
@@ -221,11 +231,7 @@ int exo_dqpg_solve(exo_dqpg_work* w, const double* H, const double* f, const dou
     }
     if (p < 0) break;
     bp = g_normal(w, A, l, u, p, np_);
-    for (i = 0; i < n; ++i) {
-      double s = 0.0;
-      for (j = 0; j < n; ++j) s += w->Hi[i * n + j] * np_[j];
-      Hnp[i] = s;
-    }
+    g_hinv(w, np_, Hnp);
     for (;;) {                        /* step on half-space p until it is active */
       double zn = 0.0, nHn = 0.0, t1 = INFINITY, t;
       if (++it > w->max_iter) { status = 2; goto done; }
