@@ -108,3 +108,33 @@ def test_generated_c_equals_the_python_step(arm, tmp_path):
         assert np.nanmax(np.abs(read_outputs(tmp_path / "out.csv") - Yp)) < 1e-9
         parts = CStep(built).time_parts(V, 1)
         assert set(parts) == {"pre", "qp", "post"} and all(v > 0 for v in parts.values())
+
+
+def test_warm_start_near_a_singular_active_set_is_not_reported_solved(arm):
+    """On this trajectory the warm start of sample 37 (4 torque rows + 2 tension bounds) is
+    nearly singular: both dense solvers once returned 'solved' tensions missing the torque by
+    0.32 N m. Every solve must now be feasible when it says solved, and agree with a cold start."""
+    from exo_opt.allocation.dense_qp import ActiveSetQP
+    from exo_opt.allocation.qp import SolveStatus
+
+    st, dist = arm
+    _, A, tau = _trajectory(st)
+    ts, wr = dist.tension_scale, 0.1
+    lo, hi = dist.lo / ts, dist.hi / ts
+    warm, ast = ActiveSetQP(6, 10), ActiveSetTensions.like(dist)
+    ast.reset()
+    t_prev = dist.lo.copy()
+    for k in range(45):
+        if k == 60:
+            continue
+        Am = np.vstack([ts * A[k], np.eye(6)])
+        l, u = np.concatenate([tau[k], lo]), np.concatenate([tau[k], hi])
+        sol = warm.solve((1 + wr) * np.eye(6), -wr * t_prev / ts, Am, l, u)
+        cold = ActiveSetQP(6, 10).solve((1 + wr) * np.eye(6), -wr * t_prev / ts, Am, l, u)
+        assert sol.status == cold.status, k
+        if sol.status == SolveStatus.SOLVED:
+            viol = max(np.max(l - Am @ sol.x), np.max(Am @ sol.x - u))
+            assert viol < 1e-9 and np.max(np.abs(sol.x - cold.x)) < 1e-9, k
+        r = ast.solve(A[k], tau[k])
+        assert r.status != SolveStatus.SOLVED or r.residual < 1e-9, k
+        t_prev = r.t.copy()
