@@ -2,7 +2,8 @@
 
 - :mod:`.program` — :class:`StepProgram` (a controller step as CasADi functions + OSQP QPs)
   and :class:`PythonStep`;
-- :mod:`.codegen` — C generation (CasADi + OSQP embedded code), build, plain-C harness,
+- :mod:`.codegen` — C generation (CasADi + OSQP embedded code or the dense active-set
+  solver), build, plain-C harness, stage timing,
   :class:`CStep`;
 - :mod:`.finger` — finger- and exoskeleton-joint torque controllers (Agarwal eq. 8, 11; Yun
   eq. 7, 9, 10); :mod:`.finger_sim` — coupled finger–exoskeleton dynamics (eq. 13-14);

@@ -24,9 +24,9 @@ float vectors described by a :class:`Layout` (named fields with units). A step i
 Controllers without an allocation QP have no ``pre`` and an empty QP list.
 
 :class:`PythonStep` runs a program in Python (the CasADi parts through
-:mod:`exo_opt.model.compiled`, the QPs with osqp-python); :mod:`exo_opt.control.codegen` emits
-the same program as C (CasADi code generation + OSQP embedded code generation + a small
-glue file), built with the system compiler, whose outputs agree with :class:`PythonStep`
+:mod:`exo_opt.model.compiled`, the QPs with osqp-python or the dense active-set solver);
+:mod:`exo_opt.control.codegen` emits the same program as C (CasADi code generation + OSQP
+embedded code generation or the dense active-set solver's source + a small glue file), built with the system compiler, whose outputs agree with :class:`PythonStep`
 on the same input sequence.
 """
 
