@@ -266,3 +266,20 @@ def test_finger_study_example_runs():
     d = out["designed"]
     assert d["success_rate"] == 1.0 and set(d["median_validation_rms_deg"]) == {"mcp", "pip"}
     assert 0.0 < d["median_validation_rms_deg"]["mcp"] < 10.0
+
+
+def test_candidates_whose_loops_do_not_close_are_left_out_of_the_pool(finger_setup):
+    """A pose where the chain does not assemble at θ₀ has no defined information: the
+    robust numeric closure (Pinocchio fallback, a different path from the pool's loop
+    residual check) fails there, and the pool marks it unusable; nearly every pose it closes
+    is a candidate, and the designed samples are all closed poses."""
+    from exo_opt.experiment import selection
+
+    task, pb, fm, pool = finger_setup
+    _, closed = pb.model.close(pb.theta_nominal, pool.U)
+    assert 5 <= int((~closed).sum()) < len(closed) // 2  # the recording does leave the workspace
+    assert not np.any(pool.ok & ~closed)
+    assert int((pool.ok & closed).sum()) >= 0.98 * int(closed.sum())
+    assert np.all(pool.B[~pool.ok] == 0.0)
+    rows = selection.optimal(pool.M, fm.prior, 20, "d", pool.ok).rows
+    assert np.all(closed[rows])

@@ -336,13 +336,15 @@ class ClosedChainModel(MeasurementModel):
             self._chain.solver.settings = ClosureSettings(max_iter=12)
         return self._chain
 
-    def close(self, theta: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def close(self, theta: np.ndarray, U: np.ndarray, robust: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Closed configurations (N × nq, NaN where the closure fails) and an ok mask.
 
         Samples are closed in order, each warm-started from the previous one (continuation
         along the recording); after a sample that does not assemble, the next one starts
         again from the reference configuration, so a gap never carries the chain over to
-        another assembly mode.
+        another assembly mode. ``robust=False`` skips the Pinocchio fallback of
+        :meth:`~exo_opt.model.kinematics.ClosedChain.evaluate` (continuation only): samples
+        outside the workspace fail fast, at the price of the rare sample only that solver closes.
         """
         ch = self.chain
         theta = np.asarray(theta, dtype=float)
@@ -352,7 +354,7 @@ class ClosedChainModel(MeasurementModel):
         ch.reset()
         for k in range(N):
             try:
-                Q[k] = ch.evaluate(U[:, k], theta).q
+                Q[k] = ch.evaluate(U[:, k], theta, robust=robust).q
                 ok[k] = True
             except (ClosureDidNotConverge, SingularConfiguration):
                 ch.reset()
@@ -374,7 +376,7 @@ class ClosedChainModel(MeasurementModel):
 
     def _guesses(self, theta, U) -> np.ndarray:
         Q, ok = self.close(theta, U)
-        if not ok.all():
+        if not ok.all() and not np.array_equal(np.asarray(theta, float), self.system.p_nominal):
             Qn, okn = self.close(self.system.p_nominal, U)
             Q[~ok & okn] = Qn[~ok & okn]
             ok = ok | okn
@@ -391,6 +393,20 @@ class ClosedChainModel(MeasurementModel):
             return np.zeros((0, U.shape[1]))
         Z = self._guesses(theta, U)[:, self.sym.i_dep].T
         return Z if self._keep is None else Z[self._keep[0]]
+
+    def closed_variables(self, theta, U, robust: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A, Z, ok): auxiliary data and latent variables of the closed configuration at θ
+        for the input columns U, and which samples close (elsewhere A, Z hold the reference
+        configuration, which does not satisfy the loop equations). One pass of :meth:`close`
+        (continuation only unless ``robust``), for work that needs the closure at θ itself
+        (e.g. the Fisher information of an experiment design) rather than a start."""
+        Q, ok = self.close(theta, U, robust=robust)
+        Q[~ok] = self.system.q_reference
+        A = Q.T if self.n_aux else np.zeros((0, U.shape[1]))
+        if not self.n_latent:
+            return A, np.zeros((0, U.shape[1])), ok
+        Z = Q[:, self.sym.i_dep].T
+        return A, (Z if self._keep is None else Z[self._keep[0]]), ok
 
 
 class CableModel(MeasurementModel):

@@ -46,9 +46,10 @@ def _theta_map(problem):
 
 
 def sensitivity_function(model, problem, outputs: list[str]) -> ca.Function:
-    """CasADi function (x, u, a, z) -> (∂v/∂x, ∂v/∂u, v) for the named outputs of ``model``
-    at one sample, derivatives through the loop equations when the model has latent
-    variables (implicit-function theorem, see module docstring)."""
+    """CasADi function (x, u, a, z) -> (∂v/∂x, ∂v/∂u, v, ‖g‖∞) for the named outputs of
+    ``model`` at one sample, derivatives through the loop equations when the model has latent
+    variables (implicit-function theorem, see module docstring); ‖g‖∞ is the loop residual
+    at z (0 for models without constraints) — the derivatives hold only where it vanishes."""
     p = problem.params
     theta_of = _theta_map(problem)
     S = ca.SX if model.symbol == "SX" else ca.MX
@@ -60,30 +61,49 @@ def sensitivity_function(model, problem, outputs: list[str]) -> ca.Function:
     rows = [model.output_index(o) for o in outputs]
     v = Y[rows]
     Jx, Ju = ca.jacobian(v, x), ca.jacobian(v, u)
+    res = ca.SX(1, 1) if S is ca.SX else ca.MX(1, 1)
+    if G.numel():
+        res = ca.mmax(ca.fabs(G))
     if model.n_latent and G.numel():
         Gz = ca.jacobian(G, z)
         Jz = ca.jacobian(v, z)
         Jx = Jx - Jz @ ca.solve(Gz, ca.jacobian(G, x))
         Ju = Ju - Jz @ ca.solve(Gz, ca.jacobian(G, u))
-    return ca.Function("sensitivity", [x, u, a, z], [Jx, Ju, v])
+    return ca.Function("sensitivity", [x, u, a, z], [Jx, Ju, v, res])
+
+
+#: loop residual ‖g‖∞ above which a sample counts as not closed [SI of the loop equations]
+CLOSURE_TOL = 1e-8
+
+
+def _closure(model, theta: np.ndarray, U: np.ndarray):
+    """(A, Z, closed) at θ: the model's closed configuration where it has one (continuation
+    from sample to sample; :meth:`ClosedChainModel.closed_variables`), else its guesses."""
+    closed_variables = getattr(model, "closed_variables", None)
+    if closed_variables is not None and (model.n_latent or model.n_aux):
+        return closed_variables(theta, U)
+    return model.auxiliary(theta, U), model.latent_guess(theta, U), np.ones(U.shape[1], bool)
 
 
 def _evaluate(model, problem, outputs, U: np.ndarray, theta: np.ndarray | None = None):
     """(J (N, n_out, n), Ju (N, n_out, n_u), values (N, n_out)) at θ (default θ₀) on the
-    input columns U."""
+    input columns U; rows of samples whose loop closure does not assemble at θ (loop residual
+    above :data:`CLOSURE_TOL`) are NaN — their derivatives are undefined."""
     f = sensitivity_function(model, problem, outputs)
     N = U.shape[1]
     p = problem.params
     th = problem.theta_nominal if theta is None else np.asarray(theta, dtype=float)
-    A = model.auxiliary(th, U)
-    Z = model.latent_guess(th, U)
+    A, Z, closed = _closure(model, th, U)
     fm = f.map(N)
     x0 = np.repeat(((th[p.free] - p.nominal[p.free]) / p.scale)[:, None], N, axis=1)
-    Jx, Ju, V = fm(x0, U, A, Z)
+    Jx, Ju, V, R = fm(x0, U, A, Z)
     no, n, nu = len(outputs), problem.params.n_free, U.shape[0]
     J = np.array(Jx).reshape(no, N, n).transpose(1, 0, 2)
     Jun = np.array(Ju).reshape(no, N, nu).transpose(1, 0, 2)
-    return J, Jun, np.array(V).reshape(no, N).T
+    V = np.array(V).reshape(no, N).T
+    bad = ~closed | ~(np.array(R).ravel() <= CLOSURE_TOL)
+    J[bad], Jun[bad], V[bad] = np.nan, np.nan, np.nan
+    return J, Jun, V
 
 
 def unfocused(model):

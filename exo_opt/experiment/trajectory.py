@@ -173,7 +173,7 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     xs = ca.DM((fisher.theta[problem.params.free] - problem.params.nominal[problem.params.free])
                / problem.params.scale)
     u = ca.SX.sym("u", n_u)
-    Jx, Ju, _ = f(xs, u, ca.SX.zeros(0, 1), ca.SX.zeros(0, 1))
+    Jx, Ju, _, _ = f(xs, u, ca.SX.zeros(0, 1), ca.SX.zeros(0, 1))
     sig_c = ca.DM([c.sigma for c in problem.fit_channels])
     sig_u = ca.DM([s.sigma for s in problem.inputs])
     w = 1 / ca.sqrt(sig_c ** 2 + (Ju ** 2) @ (sig_u ** 2))
