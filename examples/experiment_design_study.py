@@ -11,6 +11,7 @@ of fresh recordings (new sensor noise, new ruler guess as start and prior mean) 
 designed rows and on random rows; estimates' spread against the predicted standard errors.
 
     python examples/experiment_design_study.py arm --geometries 10 --data DEV.csv
+    python examples/experiment_design_study.py arm --geometries 10 --data DEV.csv --robust 8 --samples problem
     python examples/experiment_design_study.py finger --runs 100
 """
 
@@ -69,6 +70,8 @@ def arm(geometries: int = 10, data: str | None = None, samples: list[str] = ("pr
                       "converged": int(sum(r["success"] for r in rs)), "runs": len(rs),
                       "samples_per_fit": rs[0]["rows"]}
     return {"geometries": geometries, "design_time_s": design.solver["time_s"], "summary": summary,
+            "design": {"robust_draws": design.robust.get("draws", 0), "criterion": design.criterion,
+                       "ipopt": design.solver.get("status")},
             "predicted_elbow_l0_half_width_mm": {
                 "designed": [design.to_json()["parameters"]["designed"][f"l0.cable{i}"]["half_width_95"] * 1e3
                              for i in (5, 6)],
@@ -128,8 +131,11 @@ def main(argv=None):
     ap.add_argument("--samples", nargs="+", default=["problem", "all"])
     ap.add_argument("--criterion", default="d")
     ap.add_argument("--rows", nargs="+", default=["designed", "random"], help="finger: which fit rows")
+    ap.add_argument("--robust", type=int, default=0,
+                    help="arm: pseudo-Bayesian design over this many prior draws (0: local design)")
     a = ap.parse_args(argv)
-    out = arm(a.geometries, a.data, a.samples) if a.which == "arm" else finger(a.runs, a.criterion, rows=a.rows)
+    out = (arm(a.geometries, a.data, a.samples, design_settings={"robust": a.robust, "criterion": a.criterion})
+           if a.which == "arm" else finger(a.runs, a.criterion, rows=a.rows))
     print(json.dumps(out, indent=1))
     return out
 

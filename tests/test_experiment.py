@@ -283,3 +283,115 @@ def test_candidates_whose_loops_do_not_close_are_left_out_of_the_pool(finger_set
     assert np.all(pool.B[~pool.ok] == 0.0)
     rows = selection.optimal(pool.M, fm.prior, 20, "d", pool.ok).rows
     assert np.all(closed[rows])
+
+
+def test_prior_draws_follow_the_prior_with_a_fixed_seed(shared):
+    from exo_opt.errors import ProblemError
+    from exo_opt.experiment.fisher import prior_draws
+
+    _, pb, _ = _arm(shared)
+    p = pb.params
+    d = prior_draws(pb, 400, 3)
+    assert d.shape == (400, len(p.names))
+    np.testing.assert_array_equal(d, prior_draws(pb, 400, 3))
+    assert not np.array_equal(d, prior_draws(pb, 400, 4))
+    fixed = np.setdiff1d(np.arange(len(p.names)), p.free)
+    np.testing.assert_array_equal(d[:, fixed], np.repeat(pb.theta_nominal[None, fixed], 400, axis=0))
+    inside = d[:, p.free]
+    assert np.all(inside >= p.lower[p.free]) and np.all(inside <= p.upper[p.free])
+    # spread of the unclipped components about θ₀ ≈ the prior σ (two-sided)
+    sd = np.sqrt(np.mean((inside - pb.theta_nominal[p.free]) ** 2, axis=0))
+    unclipped = np.mean((inside == p.lower[p.free]) | (inside == p.upper[p.free]), axis=0) < 0.01
+    assert unclipped.sum() >= 10
+    ratio = sd[unclipped] / p.std[p.free][unclipped]
+    assert np.all(ratio > 0.85) and np.all(ratio < 1.15)
+    with pytest.raises(ProblemError, match="prior draws must be >= 1"):
+        prior_draws(pb, 0)
+
+
+def test_the_local_information_is_blind_to_a_squared_offset_and_a_prior_draw_is_not(shared):
+    """Cable arm: the forearm cuff's y offset enters the elbow cables only through
+    s = P_E.y + P_F.y − P_U.y squared, so at the nominal s = 0 no motion gives information on
+    P_F.y (a local design cannot see it); at a prior draw with s ≠ 0 the same motion does."""
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+
+    task, pb, fm = _arm(shared)
+    U = pb.input_matrix(pb.data)[:, ::10]
+    names = fm.names
+    k = names.index("P_F.y")
+    I0 = fm.information(fm.pool(U)) - fm.prior
+    assert I0[k, k] < 1e-12 * np.max(np.diag(I0))
+    th = prior_draws(pb, 4, 0)
+    s = [t[pb.params.names.index("P_E.y")] + t[pb.params.names.index("P_F.y")] - t[pb.params.names.index("P_U.y")]
+         for t in th]
+    assert min(abs(v) for v in s) > 1e-3
+    Ij = FisherModel(pb, task.model, theta=th[0])
+    I1 = Ij.information(Ij.pool(U)) - Ij.prior
+    assert I1[k, k] > 1e-3 * np.max(np.diag(I1))
+
+
+def test_robust_selection_minimizes_the_mean_criterion_over_draws(finger_setup):
+    from exo_opt.experiment import criteria, selection
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+
+    task, pb, fm, pool = finger_setup
+    draws = prior_draws(pb, 4, 0)
+    pools = [FisherModel(pb, task.model, theta=t).pool(pool.U) for t in draws]
+    M4 = np.stack([p.M for p in pools])
+    rob = selection.optimal(M4, fm.prior, 20, "d", pool.ok)
+    loc = selection.optimal(pool.M, fm.prior, 20, "d", pool.ok)
+    greedy = selection.greedy(M4, fm.prior, 20, "d", pool.ok)
+
+    def mean_cost(rows):  # by hand, one draw at a time
+        return np.mean([criteria.cost("d", fm.prior + p.M[rows].sum(0)) for p in pools])
+
+    assert rob.cost == pytest.approx(mean_cost(rob.rows), rel=1e-12)
+    assert rob.cost <= greedy.cost + 1e-9
+    assert rob.cost < mean_cost(loc.rows)   # the local design is not the robust optimum
+    assert not np.array_equal(rob.rows, loc.rows)
+
+
+def test_robust_trajectory_objective_is_the_mean_over_draws(shared):
+    from exo_opt.experiment import criteria
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+    from exo_opt.experiment.trajectory import Limits, design_trajectory
+
+    task, pb, fm = _arm(shared)
+    lim = Limits((-0.6981, -0.1745, -0.5236, 0.0), (0.6981, 1.2217, 0.5236, 1.7453), 1.0, 60.0, 50.0)
+    draws = prior_draws(pb, 3, 0)
+    d = design_trajectory(fm, lim, 12.0, 100, "d", harmonics=2, quadrature=30, max_iter=20, thetas=draws)
+    assert np.all(d.U >= np.array(lim.lower)[:, None]) and np.all(d.U <= np.array(lim.upper)[:, None])
+    assert d.cost < d.cost_start - 1.0
+    exact = []
+    for th in draws:  # the information on the bench-rate samples, each at its own θ_j
+        fj = FisherModel(pb, task.model, theta=th)
+        exact.append(criteria.cost("d", fj.information(fj.pool(d.U), np.full(600, 100 / 600))))
+    assert abs(np.mean(exact) - d.cost) < 0.05 * abs(d.cost)
+    local = criteria.cost("d", fm.information(fm.pool(d.U), np.full(600, 100 / 600)))
+    assert abs(local - d.cost) > 1e-3   # the draws do change the objective
+
+
+def test_design_experiment_robust_option_and_bad_values(tmp_path, capsys):
+    out = tmp_path / "rob"
+    rc = _cli(["design-experiment", str(PROBLEMS / "finger_calibration.toml"), "--out", str(out),
+               "--samples", "30", "--robust", "3"])
+    assert rc == 0
+    ex = json.loads((out / "experiment.json").read_text())
+    r = ex["robust"]
+    assert r["draws"] == 3 and r["seed"] == 0
+    assert r["criterion"]["designed"] < r["criterion"]["default"]
+    assert set(r["half_width_95_rms"]["designed"]) == set(ex["parameters"]["designed"])
+    capsys.readouterr()
+    rc = _cli(["design-experiment", str(PROBLEMS / "finger_calibration.toml"), "--out", str(tmp_path / "b"),
+               "--robust", "-2"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--robust must be >= 0" in err[0]
+    from exo_opt.config import read_toml
+    from exo_opt.calibration.file import load
+    from exo_opt.errors import ProblemError
+    from exo_opt.experiment.design import ExperimentSettings, resolve_settings
+
+    table = read_toml(PROBLEMS / "finger_calibration.toml")
+    table["experiment"] = {"design": "samples", "robust": 2.5}
+    with pytest.raises(ProblemError, match="robust must be an integer >= 0"):
+        resolve_settings(load(PROBLEMS / "finger_calibration.toml", table), ExperimentSettings())

@@ -1,9 +1,11 @@
-"""``exo-opt design-experiment PROBLEM.toml --out DIR [--duration S] [--samples N] [--criterion d|a|e|target]``.
+"""``exo-opt design-experiment PROBLEM.toml --out DIR [--duration S] [--samples N] [--criterion d|a|e|target] [--robust R]``.
 
 Plans the recording of a calibration problem file (:mod:`exo_opt.experiment.design`):
 writes ``DIR/trajectory.csv`` (``t`` and the model's input columns, inside the limits),
 ``DIR/experiment.json`` (criterion and predicted 95 % intervals, designed vs the problem's
-default excitation) and figures; prints a summary. Exit 0, or 2 with one line on user error.
+default excitation) and figures; prints a summary. ``--robust R``: pseudo-Bayesian design,
+the criterion averaged over R draws of the parameters from the problem's prior (fixed seed).
+Exit 0, or 2 with one line on user error.
 """
 
 from __future__ import annotations
@@ -26,8 +28,10 @@ def run(args) -> int:
         limits = limits_from_table(table["limits"], f"{args.limits}: [limits]")
     if args.samples is not None and args.samples < 1:
         raise ProblemError(f"--samples must be >= 1, got {args.samples}")
+    if args.robust is not None and args.robust < 0:
+        raise ProblemError(f"--robust must be >= 0 (number of prior draws; 0: local design), got {args.robust}")
     settings = ExperimentSettings(criterion=args.criterion, duration=args.duration, samples=args.samples,
-                                  design=args.design, limits=limits)
+                                  design=args.design, limits=limits, robust=args.robust)
     out = Path(args.out)
     if (out / "experiment.json").exists():
         raise ProblemError(f"{out}: already holds an experiment.json; choose a new --out directory")
@@ -47,6 +51,9 @@ def register(sub) -> None:
     p.add_argument("--criterion", choices=["d", "a", "e", "target"], help="optimality criterion (default d)")
     p.add_argument("--design", choices=["trajectory", "samples"],
                    help="continuous trajectory or sample selection (default: trajectory when limits are given)")
+    p.add_argument("--robust", type=int, metavar="R",
+                   help="pseudo-Bayesian design: average the criterion over R draws of the parameters from the "
+                        "problem's prior (fixed seed; default 0: local design at the nominal values)")
     p.add_argument("--limits", metavar="TOML", help="file with a [limits] table (a bench spec)")
     p.add_argument("--data", help="recording (CSV) replacing the problem's own data (the default excitation)")
     p.add_argument("--seed", type=int, default=0, help="seed of the problem's synthetic data")

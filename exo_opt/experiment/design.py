@@ -10,6 +10,8 @@ as the *default excitation*) and an optional ``[experiment]`` table of the probl
     samples = 300                       # samples the calibration uses (default [samples] count)
     harmonics = 5                       # Fourier harmonics per joint
     targets = ["l5", "l6"]              # validation columns of the target criterion (default all)
+    robust = 8                          # pseudo-Bayesian design over 8 prior draws of θ (default 0: local)
+    robust_seed = 0                     # seed of those draws
     [experiment.limits]                 # a bench spec's [limits]: per model input, in order
     q_min = [...]; q_max = [...]; speed_max = 1.0; duration_max = 60.0; rate = 50.0
 
@@ -17,6 +19,14 @@ as the *default excitation*) and an optional ``[experiment]`` table of the probl
   relaxed + exchange optimal design (:mod:`.selection`); the greedy D-optimal selection
   (FIGAROH-style baseline) is reported beside it.
 * ``trajectory``: a Fourier joint path (:mod:`.trajectory`) at the bench rate.
+
+Local or robust: by default the criterion is that of the information at the nominal θ₀
+(a local design). With ``robust = R`` (``--robust R``) it is the pseudo-Bayesian criterion
+(1/R) Σ_j φ(I(θ_j)), θ_j drawn from the problem's prior (:func:`.fisher.prior_draws`, fixed
+seed): a direction that has no information at θ₀ (a parameter entering only to second
+order there) still shapes the design. experiment.json then has a ``robust`` block with that
+mean criterion and the RMS over the draws of the predicted 95 % half-widths, default vs
+designed.
 
 Predictions use the Fisher information at the nominal θ₀ (:mod:`.fisher`): for the default
 excitation the expected information of the problem's own selection (``random``/``uniform``
@@ -37,10 +47,10 @@ import numpy as np
 from exo_opt.config import format_quantity, unit_label
 from exo_opt.errors import ProblemError
 from exo_opt.experiment import criteria, selection
-from exo_opt.experiment.fisher import Z95, FisherModel
+from exo_opt.experiment.fisher import Z95, FisherModel, prior_draws
 from exo_opt.experiment.trajectory import Limits, design_trajectory
 
-KEYS = {"design", "criterion", "duration", "samples", "harmonics", "targets", "limits"}
+KEYS = {"design", "criterion", "duration", "samples", "harmonics", "targets", "limits", "robust", "robust_seed"}
 LIMIT_KEYS = {"q_min", "q_max", "speed_max", "duration_max", "rate", "noise"}
 
 
@@ -68,6 +78,8 @@ class ExperimentSettings:
     limits: Limits | None = None
     harmonics: int | None = None
     targets: list[str] | None = None
+    robust: int | None = None
+    robust_seed: int | None = None
 
 
 @dataclass
@@ -96,6 +108,7 @@ class ExperimentDesign:
     limits: Limits | None = None
     units: dict = field(default_factory=dict)
     prior_std: np.ndarray | None = None
+    robust: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         def block(se):
@@ -126,6 +139,9 @@ class ExperimentDesign:
         }
         if self.baseline:
             out["baseline"] = self.baseline
+        if self.robust:
+            out["robust"] = self.robust
+            out["units"].update({"robust.half_width_95_rms": "SI of each parameter (m)"})
         if self.rows is not None:
             out["rows"] = [int(r) for r in self.rows]
         if self.limits is not None:
@@ -143,10 +159,15 @@ class ExperimentDesign:
         lines = [f"experiment design for '{self.problem_name}': {self.design}, criterion {self.criterion}, "
                  f"{self.samples} samples",
                  f"  criterion (dimensionless): default {self.cost_default:.4g} -> designed {self.cost_designed:.4g}"]
+        if self.robust:
+            rc = self.robust["criterion"]
+            lines.append(f"  robust criterion (mean over {self.robust['draws']} prior draws of θ): "
+                         f"default {rc['default']:.4g} -> designed {rc['designed']:.4g}")
         if self.baseline:
             lines.append(f"  greedy D-optimal baseline: criterion {self.baseline['criterion']:.4g}, "
                          f"{self.baseline['time_s']:.2f} s")
-        lines.append(f"  {'parameter':<14} {'95 % half-width default':>24} {'designed':>12}")
+        lines.append(f"  {'parameter':<14} {'95 % half-width default':>24} {'designed':>12}"
+                     + ("   (at the nominal θ₀)" if self.robust else ""))
         for n, u, a, b in zip(self.names, [self.units.get(n, "") for n in self.names], self.se_default,
                               self.se_designed):
             lines.append(f"  {n:<14} {format_quantity(Z95 * a, u):>24} {format_quantity(Z95 * b, u):>12}")
@@ -246,11 +267,17 @@ def resolve_settings(task, settings: ExperimentSettings) -> ExperimentSettings:
             raise ProblemError(f"{task.path}: give a trajectory duration ([experiment] duration or --duration)")
     if design == "trajectory":
         limits.check(list(task.model.inputs), float(duration))
+    robust = settings.robust if settings.robust is not None else t.get("robust", 0)
+    rseed = settings.robust_seed if settings.robust_seed is not None else t.get("robust_seed", 0)
+    for key, v in (("robust", robust), ("robust_seed", rseed)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise ProblemError(f"{task.path}: [experiment] {key} must be an integer >= 0 "
+                               f"(number of prior draws / their seed), got {v!r}")
     return ExperimentSettings(criteria.check(settings.criterion or t.get("criterion", "d")),
                               None if duration is None else float(duration),
                               settings.samples if settings.samples is not None else t.get("samples"),
                               design, limits, int(settings.harmonics or t.get("harmonics", 5)),
-                              settings.targets or t.get("targets"))
+                              settings.targets or t.get("targets"), int(robust), int(rseed))
 
 
 def _targets(problem, names: list[str] | None):
@@ -303,12 +330,29 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     cost_def = float(criteria.cost(s.criterion, I_def, T, n_t))
     columns = [inp.column for inp in problem.inputs]
     baseline, rows = {}, None
+    # robust (pseudo-Bayesian) design: the same information at prior draws θ_j
+    draws = prior_draws(problem, s.robust, s.robust_seed) if s.robust else None
+    fishers = [FisherModel(problem, task.model, theta=th) for th in draws] if s.robust else []
+    Ts = []
+    for fj in fishers:
+        if targets:
+            Tj, nj = criteria.target_matrix(fj.target_sensitivities(U_val, targets))
+            Ts.append(Tj / max(nj, 1))
+        else:
+            Ts.append(None)
     if s.design == "samples":
-        if n > int(pool_def.ok.sum()):
-            raise ProblemError(f"{task.path}: the candidate pool (the recording, {int(pool_def.ok.sum())} usable "
+        usable = pool_def.ok.copy()
+        M_design, T_design, n_design = pool_def.M, T, n_t
+        if s.robust:
+            # a recorded pose whose loops do not close at a draw θ_j adds no information there
+            # (its B_k is zero); the candidates are the poses usable at θ₀
+            pools = [fj.pool(U_def) for fj in fishers]
+            M_design, T_design, n_design = np.stack([pj.M for pj in pools]), Ts, 1
+        if n > int(usable.sum()):
+            raise ProblemError(f"{task.path}: the candidate pool (the recording, {int(usable.sum())} usable "
                                f"rows) is smaller than the {n} samples to select")
         t0 = time.perf_counter()
-        sel = selection.optimal(pool_def.M, fisher.prior, n, s.criterion, pool_def.ok, T, n_t)
+        sel = selection.optimal(M_design, fisher.prior, n, s.criterion, usable, T_design, n_design)
         t_design = time.perf_counter() - t0
         t0 = time.perf_counter()
         greedy = selection.greedy(pool_def.M, fisher.prior, n, "d", pool_def.ok)
@@ -329,7 +373,8 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
             raise ProblemError("sample count must be >= 1")
         t0 = time.perf_counter()
         traj = design_trajectory(fisher, s.limits, s.duration, n, s.criterion, harmonics=s.harmonics,
-                                 T=T, n_target=n_t)
+                                 T=Ts if s.robust else T, n_target=1 if s.robust else n_t,
+                                 thetas=draws)
         t_design = time.perf_counter() - t0
         pool = fisher.pool(traj.U)
         if not pool.ok.all():
@@ -341,6 +386,33 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                   "iterations": traj.iterations, "status": traj.status, "success": traj.success,
                   "criterion_start": traj.cost_start}
     cost_des = float(criteria.cost(s.criterion, I_des, T, n_t))
+    robust = {}
+    if s.robust:
+        w_def = default_weights(problem, problem.data.n)
+        I_def_r, I_des_r = [], []
+        for fj in fishers:
+            pj = fj.pool(U_def)
+            I_def_r.append(fj.information(pj, w_def * pj.ok))
+            if s.design == "samples":
+                I_des_r.append(fj.prior + pj.M[rows].sum(axis=0))
+            else:
+                pt = fj.pool(U_out)
+                I_des_r.append(fj.information(pt, np.full(len(t_out), min(n, len(t_out)) / len(t_out)) * pt.ok))
+
+        def mean_cost(Is):
+            return float(np.mean([criteria.cost(s.criterion, I, Tj, 1) for I, Tj in zip(Is, Ts)]))
+
+        def hw_rms(Is):
+            se = np.array([p.scale * np.sqrt(np.maximum(np.diag(fisher.covariance(I)), 0.0)) for I in Is])
+            return {nm: float(Z95 * v) for nm, v in zip(p.free_names, np.sqrt(np.mean(se ** 2, axis=0)))}
+
+        robust = {"draws": int(s.robust), "seed": int(s.robust_seed),
+                  "what": "criterion averaged over draws of theta from the prior N(theta0, sigma_p^2) "
+                          "(pseudo-Bayesian design); half-widths: RMS over the draws of the predicted 95 % "
+                          "half-width, each at its own theta",
+                  "criterion": {"default": mean_cost(I_def_r), "designed": mean_cost(I_des_r)},
+                  "half_width_95_rms": {"default": hw_rms(I_def_r), "designed": hw_rms(I_des_r)}}
+        solver["robust_draws"] = int(s.robust)
     se = lambda I: p.scale * np.sqrt(np.maximum(np.diag(fisher.covariance(I)), 0.0))  # noqa: E731
     tgt = lambda I: {k: Z95 * v for k, v in fisher.target_stds(fisher.covariance(I), U_val, targets).items()}  # noqa: E731
     units = {d.name: (d.unit or "m") for d in problem.model.parameter_defaults()}
@@ -351,4 +423,4 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                             list(p.free_names), problem.theta_nominal[p.free], se(I_def), se(I_des), cost_def,
                             cost_des, tgt(I_def) if targets else {}, tgt(I_des) if targets else {}, tunits,
                             solver, baseline, rows, s.limits if s.design == "trajectory" else None,
-                            {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy())
+                            {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust)

@@ -22,6 +22,12 @@ dimensionless in x; the predicted posterior covariance of θ is S I⁻¹ S [SI²
 S = diag(s), the Gauss–Newton covariance the calibration reports (residual factor 1).
 A quantity v(θ, u) (a validation channel at a validation pose) has predicted variance
 g_vᵀ I⁻¹ g_v with g_v = ∂v/∂x [unit of v]².
+
+The information is *local*: it depends on the θ it is linearized at. A direction that enters
+the measurements only to second order at θ₀ (e.g. an offset s that enters as s², zero at the
+nominal s = 0) has no information at θ₀ whatever the motion. :func:`prior_draws` gives the
+linearization points of a pseudo-Bayesian (robust) design, which averages the criterion over
+θ_j ~ N(θ₀, diag σ_p²) (:mod:`exo_opt.experiment.criteria`).
 """
 
 from __future__ import annotations
@@ -34,6 +40,27 @@ import numpy as np
 from exo_opt.errors import ProblemError
 
 Z95 = 1.959963984540054
+
+
+def prior_draws(problem, n: int, seed: int = 0) -> np.ndarray:
+    """n full parameter vectors θ_j [SI] for a pseudo-Bayesian design: the free components
+    drawn from the problem's prior N(θ₀, σ_p²) (components without a prior σ stay at θ₀),
+    clipped to the bounds; fixed seed (``numpy.random.default_rng(seed)``). One-line
+    :class:`ProblemError` when n < 1 or no free component has a prior."""
+    n = int(n)
+    if n < 1:
+        raise ProblemError(f"robust design: the number of prior draws must be >= 1, got {n}")
+    p = problem.params
+    sd = p.std[p.free]
+    if not np.any(np.isfinite(sd)):
+        raise ProblemError(f"{problem.name}: robust design needs a prior σ on at least one free parameter")
+    rng = np.random.default_rng(seed)
+    th0 = problem.theta_nominal
+    out = np.repeat(th0[None, :], n, axis=0)
+    for j in range(n):
+        step = np.where(np.isfinite(sd), sd, 0.0) * rng.standard_normal(p.n_free)
+        out[j, p.free] = p.clip(th0[p.free] + step)
+    return out
 
 
 def _theta_map(problem):

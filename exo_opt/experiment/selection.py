@@ -11,6 +11,10 @@ I(S) = P + Σ_{k∈S} M_k (:mod:`exo_opt.experiment.fisher`, :mod:`exo_opt.exper
   unselected one while the criterion decreases (every swap of one selected sample is scored
   at once as a batch of n × n matrices);
 * :func:`optimal` — relaxed (or greedy) start, then exchange: the designed selection.
+
+Robust (pseudo-Bayesian) selection: M may be a stack (R, K, n_p, n_p) of the candidates'
+information at R linearization points θ_j (prior draws); every function then minimizes the
+mean criterion (1/R) Σ_j φ(P + Σ_{k∈S} M_jk) (T: one target matrix, or a list of R).
 """
 
 from __future__ import annotations
@@ -34,6 +38,27 @@ class Selection:
     weights: np.ndarray | None = None
 
 
+def _stack(M: np.ndarray, T) -> tuple[np.ndarray, list]:
+    """(M as (R, K, n_p, n_p), list of R target matrices)."""
+    M4 = M[None] if M.ndim == 3 else M
+    Ts = list(T) if isinstance(T, (list, tuple)) else [T] * M4.shape[0]
+    if len(Ts) != M4.shape[0]:
+        raise ValueError("one target matrix per linearization point")
+    return M4, Ts
+
+
+def _mean_cost(criterion: str, I4: np.ndarray, Ts: list, n_target: int) -> np.ndarray:
+    """Mean over the R linearization points of the criterion of I4 (R, K, n, n) -> (K,)."""
+    return np.mean([criteria.cost(criterion, I4[r], Ts[r], n_target) for r in range(I4.shape[0])], axis=0)
+
+
+def design_cost(M: np.ndarray, prior: np.ndarray, rows: np.ndarray, criterion: str = "d", T=None,
+                n_target: int = 1) -> float:
+    """(Mean) criterion of the selection ``rows`` (M: (K, ..) or the robust stack (R, K, ..))."""
+    M4, Ts = _stack(M, T)
+    return float(_mean_cost(criterion, (prior + M4[:, rows].sum(axis=1))[:, None], Ts, n_target)[0])
+
+
 def _check(M: np.ndarray, ok: np.ndarray, n: int) -> np.ndarray:
     idx = np.flatnonzero(ok)
     if n < 1:
@@ -45,46 +70,49 @@ def _check(M: np.ndarray, ok: np.ndarray, n: int) -> np.ndarray:
 
 def greedy(M: np.ndarray, prior: np.ndarray, n: int, criterion: str = "d", ok: np.ndarray | None = None,
            T: np.ndarray | None = None, n_target: int = 1) -> Selection:
-    """Greedy selection of n candidates (M: (K, n_p, n_p) per-candidate information)."""
-    ok = np.ones(M.shape[0], bool) if ok is None else ok
-    pool = list(_check(M, ok, n))
-    reg = 1e-9 * max(np.trace(M.sum(axis=0)) / M.shape[1], 1e-300) * np.eye(M.shape[1])
-    I = prior + reg
+    """Greedy selection of n candidates (M: (K, n_p, n_p) per-candidate information, or the
+    robust stack (R, K, n_p, n_p))."""
+    M4, Ts = _stack(M, T)
+    K, npar = M4.shape[1], M4.shape[2]
+    ok = np.ones(K, bool) if ok is None else ok
+    pool = list(_check(M4[0], ok, n))
+    reg = np.array([1e-9 * max(np.trace(Mr.sum(axis=0)) / npar, 1e-300) * np.eye(npar) for Mr in M4])
+    I = prior + reg  # (R, n_p, n_p)
     chosen = []
     for _ in range(n):
-        c = criteria.cost(criterion, I[None] + M[pool], T, n_target)
+        c = _mean_cost(criterion, I[:, None] + M4[:, pool], Ts, n_target)
         j = int(np.argmin(c))
         chosen.append(pool.pop(j))
-        I = I + M[chosen[-1]]
+        I = I + M4[:, chosen[-1]]
     rows = np.sort(np.array(chosen))
-    return Selection(rows, float(criteria.cost(criterion, prior + M[rows].sum(axis=0), T, n_target)),
-                     f"greedy {criterion.upper()}-optimal")
+    return Selection(rows, design_cost(M4, prior, rows, criterion, Ts, n_target), f"greedy {criterion.upper()}-optimal")
 
 
 def exchange(M: np.ndarray, prior: np.ndarray, rows: np.ndarray, criterion: str = "d",
              ok: np.ndarray | None = None, T: np.ndarray | None = None, n_target: int = 1,
              max_passes: int = 20, rtol: float = 1e-9) -> Selection:
     """Fedorov exchange from ``rows`` until no single swap lowers the criterion."""
-    ok = np.ones(M.shape[0], bool) if ok is None else ok
+    M4, Ts = _stack(M, T)
+    ok = np.ones(M4.shape[1], bool) if ok is None else ok
     sel = np.array(rows, dtype=int)
-    inside = np.zeros(M.shape[0], bool)
+    inside = np.zeros(M4.shape[1], bool)
     inside[sel] = True
-    I = prior + M[sel].sum(axis=0)
-    best = float(criteria.cost(criterion, I, T, n_target))
+    I = prior + M4[:, sel].sum(axis=1)  # (R, n_p, n_p)
+    best = float(_mean_cost(criterion, I[:, None], Ts, n_target)[0])
     for _ in range(max_passes):
         improved = False
         for pos in range(len(sel)):
             out = np.flatnonzero(ok & ~inside)
             if not out.size:
                 break
-            Im = I - M[sel[pos]]
-            c = criteria.cost(criterion, Im[None] + M[out], T, n_target)
+            Im = I - M4[:, sel[pos]]
+            c = _mean_cost(criterion, Im[:, None] + M4[:, out], Ts, n_target)
             j = int(np.argmin(c))
             if c[j] < best - rtol * max(abs(best), 1.0):
                 inside[sel[pos]] = False
                 sel[pos] = out[j]
                 inside[out[j]] = True
-                I = Im + M[out[j]]
+                I = Im + M4[:, out[j]]
                 best = float(c[j])
                 improved = True
         if not improved:
@@ -126,13 +154,16 @@ def symbolic_cost(criterion: str, I, T: np.ndarray | None = None, n_target: int 
 def relaxed(M: np.ndarray, prior: np.ndarray, n: int, criterion: str = "d", ok: np.ndarray | None = None,
             T: np.ndarray | None = None, n_target: int = 1, print_level: int = 0) -> Selection:
     """Convex relaxation solved by IPOPT; rows = the n largest weights."""
-    ok = np.ones(M.shape[0], bool) if ok is None else ok
-    idx = _check(M, ok, n)
-    K, npar = len(idx), M.shape[1]
+    M4, Ts = _stack(M, T)
+    ok = np.ones(M4.shape[1], bool) if ok is None else ok
+    idx = _check(M4[0], ok, n)
+    K, npar = len(idx), M4.shape[2]
     lam = ca.SX.sym("lam", K)
-    Mflat = ca.DM(M[idx].reshape(K, -1).T)  # (n_p², K)
-    I = ca.DM(prior) + ca.reshape(Mflat @ lam, npar, npar)
-    f = symbolic_cost(criterion, I, T, n_target)
+    f = 0
+    for Mr, Tr in zip(M4, Ts):
+        Mflat = ca.DM(Mr[idx].reshape(K, -1).T)  # (n_p², K)
+        I = ca.DM(prior) + ca.reshape(Mflat @ lam, npar, npar)
+        f = f + symbolic_cost(criterion, I, Tr, n_target) / M4.shape[0]
     opts = {"ipopt.print_level": print_level, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
             "ipopt.max_iter": 200, "error_on_fail": False}
     # the exact Hessian Mᵀ ∇²f(I) M is dense K × K: quasi-Newton (exact gradient) instead
@@ -141,9 +172,9 @@ def relaxed(M: np.ndarray, prior: np.ndarray, n: int, criterion: str = "d", ok: 
     sol = solver(x0=np.full(K, n / K), lbx=0.0, ubx=1.0, lbg=n, ubg=n)
     w = np.clip(np.array(sol["x"]).ravel(), 0.0, 1.0)
     rows = np.sort(idx[np.argsort(-w, kind="stable")[:n]])
-    weights = np.zeros(M.shape[0])
+    weights = np.zeros(M4.shape[1])
     weights[idx] = w
-    return Selection(rows, float(criteria.cost(criterion, prior + M[rows].sum(axis=0), T, n_target)),
+    return Selection(rows, design_cost(M4, prior, rows, criterion, Ts, n_target),
                      f"relaxed {criterion.upper()}-optimal (IPOPT), rounded", weights)
 
 

@@ -21,6 +21,11 @@ drawn at random (the calibration's ``random`` selection):
 on G quadrature times t_g spread over the period, B the weighted fit Jacobian of
 :mod:`.fisher` (weights with the input noise propagated through the exact sensitivities).
 IPOPT gets the exact gradient from CasADi (the Hessian by limited-memory quasi-Newton).
+
+Robust (pseudo-Bayesian) design: with linearization points θ_1 … θ_R (prior draws,
+:func:`~exo_opt.experiment.fisher.prior_draws`) the objective is the mean criterion
+(1/R) Σ_j φ(I(c, a, b; θ_j)), each I_j built as above with B evaluated at θ_j. A direction
+with no information at θ₀ (entering only to second order there) then still shapes the path.
 Models with latent per-sample variables (closed chains) are designed by sample selection
 instead.
 """
@@ -141,13 +146,16 @@ def _start(limits: Limits, n_u: int, H: int, period: float) -> FourierPath:
 def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_samples: int,
                       criterion: str = "d", harmonics: int = 6, quadrature: int = 150,
                       T: np.ndarray | None = None, n_target: int = 1, margin: float = 1e-2,
-                      max_iter: int = 150, print_level: int = 0) -> TrajectoryDesign:
+                      max_iter: int = 150, print_level: int = 0,
+                      thetas: np.ndarray | None = None) -> TrajectoryDesign:
     """Fourier path minimizing ``criterion`` of the expected information (module docstring).
 
     fisher: the problem's :class:`FisherModel` (model without latent variables);
     limits, duration [s]: where and how long; n_samples: samples the calibration draws;
     harmonics H; quadrature G: times the information is integrated on; margin: kept inside
-    the ranges [SI] and below the speed limit [SI/s].
+    the ranges [SI] and below the speed limit [SI/s]; thetas: (R, n_θ) full parameter
+    vectors [SI] to average the criterion over (robust design; default: ``fisher.theta``
+    only, the local design); T: the target matrix, or one per row of ``thetas``.
     """
     criteria.check(criterion)
     if criterion == "e":
@@ -170,21 +178,31 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     Ug = C @ ca.DM(Phig.T)  # n_u × G
     # per-sample weighted information at the linearization point (SX, mapped over G)
     f = sensitivity_function(model, problem, fisher.fit_outputs)
-    xs = ca.DM((fisher.theta[problem.params.free] - problem.params.nominal[problem.params.free])
-               / problem.params.scale)
+    pp = problem.params
+    n_p = pp.n_free
+    thetas = np.atleast_2d(fisher.theta if thetas is None else np.asarray(thetas, float))
+    Ts = list(T) if isinstance(T, (list, tuple)) else [T] * len(thetas)
+    if len(Ts) != len(thetas):
+        raise ValueError("one target matrix per linearization point")
+    xs = ca.SX.sym("xs", n_p)
     u = ca.SX.sym("u", n_u)
     Jx, Ju, _, _ = f(xs, u, ca.SX.zeros(0, 1), ca.SX.zeros(0, 1))
     sig_c = ca.DM([c.sigma for c in problem.fit_channels])
     sig_u = ca.DM([s.sigma for s in problem.inputs])
     w = 1 / ca.sqrt(sig_c ** 2 + (Ju ** 2) @ (sig_u ** 2))
     B = ca.diag(w) @ Jx
-    m_fun = ca.Function("info_sample", [u], [ca.vec(B.T @ B)])
-    n_p = problem.params.n_free
-    Msum = ca.sum2(m_fun.map(quadrature)(Ug))
-    I = ca.DM(fisher.prior) + (n_samples / quadrature) * ca.reshape(Msum, n_p, n_p)
+    m_map = ca.Function("info_sample", [u, xs], [ca.vec(B.T @ B)]).map(quadrature)
     Isym = ca.SX.sym("I", n_p, n_p)
-    crit = ca.Function("criterion", [Isym], [symbolic_cost(criterion, Isym, T, n_target)])
-    J = crit(I)
+    crits = {}
+    J = 0
+    for th, Tj in zip(thetas, Ts):
+        x_lin = ca.DM((th[pp.free] - pp.nominal[pp.free]) / pp.scale)
+        Msum = ca.sum2(m_map(Ug, ca.repmat(x_lin, 1, quadrature)))
+        I = ca.DM(fisher.prior) + (n_samples / quadrature) * ca.reshape(Msum, n_p, n_p)
+        key = id(Tj)
+        if key not in crits:
+            crits[key] = ca.Function("criterion", [Isym], [symbolic_cost(criterion, Isym, Tj, n_target)])
+        J = J + crits[key](I) / len(thetas)
     Cv = ca.vec(C)
     cost_fun = ca.Function("cost", [Cv], [J])
     vmax_all = limits.speed_max if np.isfinite(limits.speed_max) else np.inf
