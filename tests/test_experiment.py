@@ -395,3 +395,53 @@ def test_design_experiment_robust_option_and_bad_values(tmp_path, capsys):
     table["experiment"] = {"design": "samples", "robust": 2.5}
     with pytest.raises(ProblemError, match="robust must be an integer >= 0"):
         resolve_settings(load(PROBLEMS / "finger_calibration.toml", table), ExperimentSettings())
+
+
+def test_smooth_e_surrogate_brackets_the_smallest_eigenvalue(rng):
+    import casadi as ca
+
+    from exo_opt.experiment.selection import E_POWER, symbolic_cost
+
+    A = rng.standard_normal((6, 6))
+    I = A @ A.T + np.diag([1e-2, 1, 10, 100, 1e3, 1e4])
+    lam = np.linalg.eigvalsh(I)
+    S = ca.SX.sym("I", 6, 6)
+    v = float(ca.Function("f", [S], [symbolic_cost("e", S)])(I))
+    assert v == pytest.approx(np.log(np.sum(lam ** -float(E_POWER))) / E_POWER, rel=1e-9)
+    assert -np.log(lam[0]) <= v <= -np.log(lam[0]) + np.log(6) / E_POWER
+
+
+def test_e_optimal_trajectory_raises_the_smallest_eigenvalue(shared):
+    """Cable arm without the unidentifiable P_F.y (P_E.y − P_F.y has no information on any
+    path): the E-optimal path (smooth surrogate, robust over 3 prior draws) has a larger
+    mean λ_min, computed exactly on the bench-rate samples, than the start and than the
+    D-optimal path under the same settings."""
+    from exo_opt.calibration.file import load
+    from exo_opt.config import read_toml
+    from exo_opt.experiment import criteria
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+    from exo_opt.experiment.trajectory import Limits, _start, design_trajectory
+
+    path = PROBLEMS / "cable_arm_calibration.toml"
+    table = read_toml(path)
+    for b in table["parameters"]:
+        if b["name"] == "P_F":
+            b["components"] = ["P_F.x", "P_F.z"]
+    task = load(path, table)
+    pb = task.problem(shared / "data" / "cable_arm" / "arm_dev.csv")
+    fm = FisherModel(pb, task.model)
+    lim = Limits((-0.6981, -0.1745, -0.5236, 0.0), (0.6981, 1.2217, 0.5236, 1.7453), 1.0, 60.0, 50.0)
+    draws = prior_draws(pb, 3, 0)
+    fms = [FisherModel(pb, task.model, theta=th) for th in draws]
+
+    def lam_min(U):
+        return np.mean([-criteria.cost("e", f.information(f.pool(U), np.full(U.shape[1], 100 / U.shape[1])))
+                        for f in fms])
+
+    e = design_trajectory(fm, lim, 12.0, 100, "e", harmonics=2, quadrature=30, max_iter=40, thetas=draws)
+    d = design_trajectory(fm, lim, 12.0, 100, "d", harmonics=2, quadrature=30, max_iter=40, thetas=draws)
+    start = _start(lim, 4, 2, 12.0)(e.t)
+    assert np.all(e.U >= np.array(lim.lower)[:, None]) and np.all(e.U <= np.array(lim.upper)[:, None])
+    assert lam_min(e.U) > lam_min(start) + 0.05
+    assert lam_min(e.U) > lam_min(d.U) + 0.03
+    assert e.cost == pytest.approx(-lam_min(e.U), rel=0.02)

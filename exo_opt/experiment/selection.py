@@ -138,8 +138,15 @@ def _chol_functions(n: int) -> ca.Function:
     return ca.Function("chol_logdet", [A], [logdet, Li])
 
 
+#: power p of the smooth E-optimal surrogate (1/p) log tr I⁻ᵖ
+E_POWER = 16
+
+
 def symbolic_cost(criterion: str, I, T: np.ndarray | None = None, n_target: int = 1):
-    """CasADi expression of the criterion of a symbolic information matrix I (d, a, target)."""
+    """CasADi expression of the criterion of a symbolic information matrix I: d, a, target
+    exactly; e by Kiefer's smooth φ_p surrogate (1/p) log tr I⁻ᵖ, p = :data:`E_POWER`
+    (−log λ_min ≤ it ≤ −log λ_min + (log n)/p; tr I⁻ᵖ = ‖(I⁻¹)^(p/2)‖_F² by repeated squaring
+    of I⁻¹ = L⁻ᵀ L⁻¹)."""
     n = I.shape[0]
     logdet, Li = _chol_functions(n)(I)
     if criterion == "d":
@@ -148,7 +155,15 @@ def symbolic_cost(criterion: str, I, T: np.ndarray | None = None, n_target: int 
         return ca.sumsqr(Li)
     if criterion == "target":
         return ca.trace(Li @ ca.DM(T) @ Li.T) / n_target
-    raise ProblemError(f"criterion '{criterion}' has no relaxed (smooth) form; use exchange")
+    if criterion == "e":
+        Q = Li.T @ Li
+        # scale by tr I⁻¹ (exactly undone below) so the powers stay in floating-point range
+        c = ca.trace(Q)
+        Qs = Q / c
+        for _ in range(int(np.log2(E_POWER)) - 1):
+            Qs = Qs @ Qs
+        return (ca.log(ca.sumsqr(Qs)) / E_POWER + ca.log(c))
+    raise ProblemError(f"criterion '{criterion}' has no smooth form")
 
 
 def relaxed(M: np.ndarray, prior: np.ndarray, n: int, criterion: str = "d", ok: np.ndarray | None = None,

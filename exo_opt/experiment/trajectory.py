@@ -22,6 +22,12 @@ on G quadrature times t_g spread over the period, B the weighted fit Jacobian of
 :mod:`.fisher` (weights with the input noise propagated through the exact sensitivities).
 IPOPT gets the exact gradient from CasADi (the Hessian by limited-memory quasi-Newton).
 
+E-optimal paths (criterion ``e``, maximize λ_min(I)) optimize a smooth surrogate of the
+non-smooth smallest eigenvalue, Kiefer's φ_p criterion (:func:`.selection.symbolic_cost`):
+(1/p) log tr I⁻ᵖ with p = 16, which lies between −log λ_min and −log λ_min + (log n)/p
+(tr I⁻ᵖ = Σ λ_i⁻ᵖ is dominated by the smallest eigenvalue). The reported cost is the
+exact −λ_min of the designed path.
+
 Robust (pseudo-Bayesian) design: with linearization points θ_1 … θ_R (prior draws,
 :func:`~exo_opt.experiment.fisher.prior_draws`) the objective is the mean criterion
 (1/R) Σ_j φ(I(c, a, b; θ_j)), each I_j built as above with B evaluated at θ_j. A direction
@@ -158,9 +164,6 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     only, the local design); T: the target matrix, or one per row of ``thetas``.
     """
     criteria.check(criterion)
-    if criterion == "e":
-        raise ProblemError("criterion 'e' (smallest eigenvalue) is not smooth; trajectories are designed "
-                           "for d, a or target")
     model, problem = fisher.model, fisher.problem
     if model.n_latent or model.n_aux:
         raise ProblemError(f"{problem.name}: trajectory design needs a model without latent or auxiliary "
@@ -195,16 +198,24 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     Isym = ca.SX.sym("I", n_p, n_p)
     crits = {}
     J = 0
+    infos = []
     for th, Tj in zip(thetas, Ts):
         x_lin = ca.DM((th[pp.free] - pp.nominal[pp.free]) / pp.scale)
         Msum = ca.sum2(m_map(Ug, ca.repmat(x_lin, 1, quadrature)))
         I = ca.DM(fisher.prior) + (n_samples / quadrature) * ca.reshape(Msum, n_p, n_p)
+        infos.append(I)
         key = id(Tj)
         if key not in crits:
             crits[key] = ca.Function("criterion", [Isym], [symbolic_cost(criterion, Isym, Tj, n_target)])
         J = J + crits[key](I) / len(thetas)
     Cv = ca.vec(C)
-    cost_fun = ca.Function("cost", [Cv], [J])
+    info_fun = ca.Function("information", [Cv], infos)
+    exact_e = criterion == "e"
+    if exact_e:   # the exact criterion: mean −λ_min of the information matrices
+        def cost_fun(c):
+            return float(np.mean([criteria.cost("e", np.array(I)) for I in info_fun(c)]))
+    else:
+        cost_fun = ca.Function("cost", [Cv], [J])
     vmax_all = limits.speed_max if np.isfinite(limits.speed_max) else np.inf
     opts = {"ipopt.print_level": print_level, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-6,
             "ipopt.max_iter": max_iter, "ipopt.hessian_approximation": "limited-memory",
@@ -212,6 +223,7 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     start = _start(limits, n_u, H, duration)
     x0 = start.coefficients().ravel(order="F")
     cost_start = float(cost_fun(x0))
+    n_c = x0.size
     # the limits hold on a coarse grid with a margin; verified (and the grid refined) at the
     # bench rate afterwards
     n_grid = min(len(t), max(8 * H, int(np.ceil(duration * 2))))
@@ -229,7 +241,8 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
         solver = ca.nlpsol("trajectory_design", "ipopt", {"x": Cv, "f": J, "g": g}, opts)
         sol = solver(x0=x0, lbg=lbg, ubg=ubg)
         st = solver.stats()
-        coef = np.array(sol["x"]).reshape((n_u, 1 + 2 * H), order="F")
+        xs_opt = np.array(sol["x"]).ravel()
+        coef = xs_opt[:n_c].reshape((n_u, 1 + 2 * H), order="F")
         path = FourierPath(coef[:, 0], coef[:, 1:H + 1], coef[:, H + 1:], duration)
         U = path(t)
         ok = np.all(np.isfinite(U))
@@ -238,9 +251,10 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
         if inside and fast:
             break
         n_grid = min(len(t), 2 * n_grid)
-        x0 = coef.ravel(order="F")
+        x0 = xs_opt
     else:
         raise SolverError(f"trajectory design: IPOPT ended ({st.get('return_status')}) with a path outside "
                           f"the limits; no feasible excitation found")
-    return TrajectoryDesign(path, t, U, float(sol["f"]), cost_start, int(st.get("iter_count", -1)),
+    cost = float(cost_fun(coef.ravel(order="F"))) if exact_e else float(sol["f"])
+    return TrajectoryDesign(path, t, U, cost, cost_start, int(st.get("iter_count", -1)),
                             str(st.get("return_status")), bool(st.get("success", False)))
