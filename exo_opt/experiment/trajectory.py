@@ -187,21 +187,21 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     Ts = list(T) if isinstance(T, (list, tuple)) else [T] * len(thetas)
     if len(Ts) != len(thetas):
         raise ValueError("one target matrix per linearization point")
-    xs = ca.SX.sym("xs", n_p)
     u = ca.SX.sym("u", n_u)
-    Jx, Ju, _, _ = f(xs, u, ca.SX.zeros(0, 1), ca.SX.zeros(0, 1))
     sig_c = ca.DM([c.sigma for c in problem.fit_channels])
     sig_u = ca.DM([s.sigma for s in problem.inputs])
-    w = 1 / ca.sqrt(sig_c ** 2 + (Ju ** 2) @ (sig_u ** 2))
-    B = ca.diag(w) @ Jx
-    m_map = ca.Function("info_sample", [u, xs], [ca.vec(B.T @ B)]).map(quadrature)
     Isym = ca.SX.sym("I", n_p, n_p)
     crits = {}
     J = 0
     infos = []
     for th, Tj in zip(thetas, Ts):
+        # per-sample weighted information at this linearization point (SX, mapped over G)
         x_lin = ca.DM((th[pp.free] - pp.nominal[pp.free]) / pp.scale)
-        Msum = ca.sum2(m_map(Ug, ca.repmat(x_lin, 1, quadrature)))
+        Jx, Ju, _, _ = f(x_lin, u, ca.SX.zeros(0, 1), ca.SX.zeros(0, 1))
+        w = 1 / ca.sqrt(sig_c ** 2 + (Ju ** 2) @ (sig_u ** 2))
+        B = ca.diag(w) @ Jx
+        m_fun = ca.Function("info_sample", [u], [ca.vec(B.T @ B)])
+        Msum = ca.sum2(m_fun.map(quadrature)(Ug))
         I = ca.DM(fisher.prior) + (n_samples / quadrature) * ca.reshape(Msum, n_p, n_p)
         infos.append(I)
         key = id(Tj)
