@@ -13,6 +13,13 @@ designed rows and on random rows; estimates' spread against the predicted standa
     python examples/experiment_design_study.py arm --geometries 10 --data DEV.csv
     python examples/experiment_design_study.py arm --geometries 10 --data DEV.csv --robust 8 --samples problem
     python examples/experiment_design_study.py finger --runs 100
+    python examples/experiment_design_study.py arm-bound --offsets 0 2 5 10 --data DEV.csv
+
+arm-bound: how narrow can the elbow l0 intervals get at all? At geometries whose only change
+from the nominal is the elbow-plane offset s = P_E.y + P_F.y − P_U.y (set through P_F.y), the
+best choice of 300 poses from 3000 random poses (plus the 16 corners) of the bench limits box,
+by relaxed target-optimal design of the elbow l0 variance at that same geometry, and all of
+those poses together: predicted 95 % half-widths of l0.cable5 / l0.cable6.
 """
 
 from __future__ import annotations
@@ -79,6 +86,41 @@ def arm(geometries: int = 10, data: str | None = None, samples: list[str] = ("pr
                             for i in (5, 6)]}}
 
 
+def arm_bound(offsets_mm=(0.0, 2.0, 5.0, 10.0), data: str | None = None, poses: int = 3000,
+              samples: int = 300, seed: int = 0) -> dict:
+    """Best achievable elbow l0 half-widths at given s offsets (module docstring)."""
+    import itertools
+
+    from exo_opt.experiment import criteria, selection
+    from exo_opt.experiment.design import ExperimentSettings, resolve_settings
+    from exo_opt.experiment.fisher import Z95, FisherModel
+    from exo_opt.problems import load_problem
+
+    task = load_problem(ROOT / "problems" / "cable_arm_calibration.toml")
+    pb = task.problem(Path(data) if data else None)
+    lim = resolve_settings(task, ExperimentSettings()).limits
+    lo, hi = np.array(lim.lower), np.array(lim.upper)
+    rng = np.random.default_rng(seed)
+    U = np.hstack([lo[:, None] + (hi - lo)[:, None] * rng.random((len(lo), poses)),
+                   np.array(list(itertools.product(*zip(lo, hi)))).T])
+    out = {"poses": U.shape[1], "samples": samples, "half_width_95_mm": {}}
+    for s_mm in offsets_mm:
+        th = pb.theta_nominal.copy()
+        th[pb.params.names.index("P_F.y")] += s_mm * 1e-3
+        fm = FisherModel(pb, task.model, theta=th)
+        g = np.zeros((2, len(fm.names)))
+        g[0, fm.names.index("l0.cable5")] = g[1, fm.names.index("l0.cable6")] = 1.0
+        T, nt = criteria.target_matrix(g)
+        pool = fm.pool(U)
+        best = selection.relaxed(pool.M, fm.prior, samples, "target", pool.ok, T, nt)
+        se_best = fm.standard_errors(fm.prior + pool.M[best.rows].sum(0))
+        se_all = fm.standard_errors(fm.information(pool))
+        out["half_width_95_mm"][f"s={s_mm:g}mm"] = {
+            f"best_{samples}": [round(Z95 * se_best[f"l0.cable{i}"] * 1e3, 2) for i in (5, 6)],
+            f"all_{U.shape[1]}": [round(Z95 * se_all[f"l0.cable{i}"] * 1e3, 2) for i in (5, 6)]}
+    return out
+
+
 def finger(runs: int = 100, criterion: str = "d", seed: int = 0, rows=("designed", "random")) -> dict:
     """Finger study (module docstring)."""
     from exo_opt.experiment.design import ExperimentSettings, design_experiment
@@ -124,7 +166,9 @@ def finger(runs: int = 100, criterion: str = "d", seed: int = 0, rows=("designed
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("which", choices=["arm", "finger"])
+    ap.add_argument("which", choices=["arm", "finger", "arm-bound"])
+    ap.add_argument("--offsets", nargs="+", type=float, default=[0.0, 2.0, 5.0, 10.0],
+                    help="arm-bound: elbow-plane offsets s [mm]")
     ap.add_argument("--geometries", type=int, default=10)
     ap.add_argument("--runs", type=int, default=100)
     ap.add_argument("--data", help="the development recording (default: the problem file's)")
@@ -134,8 +178,12 @@ def main(argv=None):
     ap.add_argument("--robust", type=int, default=0,
                     help="arm: pseudo-Bayesian design over this many prior draws (0: local design)")
     a = ap.parse_args(argv)
-    out = (arm(a.geometries, a.data, a.samples, design_settings={"robust": a.robust, "criterion": a.criterion})
-           if a.which == "arm" else finger(a.runs, a.criterion, rows=a.rows))
+    if a.which == "arm-bound":
+        out = arm_bound(a.offsets, a.data)
+    elif a.which == "arm":
+        out = arm(a.geometries, a.data, a.samples, design_settings={"robust": a.robust, "criterion": a.criterion})
+    else:
+        out = finger(a.runs, a.criterion, rows=a.rows)
     print(json.dumps(out, indent=1))
     return out
 
