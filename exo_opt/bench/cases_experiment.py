@@ -10,6 +10,9 @@ accumulated information), measured in the same run.
   Fourier trajectory (5 harmonics, 4 joints) optimized by IPOPT under the bench limits;
   baseline: greedy D-optimal choice of the 300 fit samples from the development recording.
   Target: ≤ 60 s. Info: predicted elbow l0 95 % half-widths.
+* ``experiment_cable_arm_trajectory_60s_robust8`` — the same trajectory design, pseudo-Bayesian:
+  the D criterion averaged over 8 prior draws of the geometry (fixed seed); same baseline.
+  Target: ≤ 60 s. Info: mean criterion over the draws, start → designed.
 Each timed call is a whole design (the calibration problem is loaded once).
 """
 
@@ -66,10 +69,10 @@ def _finger():
     return setup
 
 
-def _cable_arm(data: Path):
+def _cable_arm(data: Path, robust: int = 0):
     from exo_opt.experiment import selection
     from exo_opt.experiment.design import ExperimentSettings, resolve_settings
-    from exo_opt.experiment.fisher import Z95, FisherModel
+    from exo_opt.experiment.fisher import Z95, FisherModel, prior_draws
     from exo_opt.experiment.trajectory import design_trajectory
     from exo_opt.problems import load_problem
 
@@ -81,7 +84,8 @@ def _cable_arm(data: Path):
 
     def design():
         fm = FisherModel(pb, task.model)
-        return fm, design_trajectory(fm, s.limits, s.duration, n, s.criterion, harmonics=s.harmonics)
+        draws = prior_draws(pb, robust, 0) if robust else None
+        return fm, design_trajectory(fm, s.limits, s.duration, n, s.criterion, harmonics=s.harmonics, thetas=draws)
 
     def greedy():
         fm = FisherModel(pb, task.model)
@@ -97,6 +101,9 @@ def _cable_arm(data: Path):
             fm, traj = box["design"] = design()
             I_t = fm.information(fm.pool(traj.U), np.full(len(traj.t), n / len(traj.t)))
             info["IPOPT iterations / status"] = f"{traj.iterations} / {traj.status}"
+            if robust:
+                info[f"mean criterion over {robust} prior draws, start -> designed"] = \
+                    f"{traj.cost_start:.2f} -> {traj.cost:.2f}"
             info["predicted elbow l0 95% half-width trajectory [mm]"] = hw(fm, I_t)
 
         def run_greedy():
@@ -118,4 +125,7 @@ def cases(quick: bool) -> list[BenchCase]:
                              "greedy D-optimal selection of 300 recorded samples (FIGAROH-style)",
                              _cable_arm(data), repeats=1, goal=Goal(max_s=60.0),
                              warmup=not quick))   # quick: each design runs once (facts from the timed calls)
+        out.append(BenchCase("experiment_cable_arm_trajectory_60s_robust8",
+                             "greedy D-optimal selection of 300 recorded samples (FIGAROH-style)",
+                             _cable_arm(data, robust=8), repeats=1, goal=Goal(max_s=60.0), warmup=False))
     return out
