@@ -307,6 +307,11 @@ def test_prior_draws_follow_the_prior_with_a_fixed_seed(shared):
     assert np.all(ratio > 0.85) and np.all(ratio < 1.15)
     with pytest.raises(ProblemError, match="prior draws must be >= 1"):
         prior_draws(pb, 0)
+    no_prior = SimpleNamespace(name="flat", theta_nominal=pb.theta_nominal,
+                               params=SimpleNamespace(std=np.full(len(p.names), np.inf), free=p.free,
+                                                      n_free=p.n_free))
+    with pytest.raises(ProblemError, match="needs a prior"):
+        prior_draws(no_prior, 4)
 
 
 def test_the_local_information_is_blind_to_a_squared_offset_and_a_prior_draw_is_not(shared):
