@@ -121,15 +121,16 @@ def arm_bound(offsets_mm=(0.0, 2.0, 5.0, 10.0), data: str | None = None, poses: 
     return out
 
 
-def finger(runs: int = 100, criterion: str = "d", seed: int = 0, rows=("designed", "random")) -> dict:
-    """Finger study (module docstring)."""
+def finger(runs: int = 100, criterion: str = "d", seed: int = 0, rows=("designed", "random"),
+           robust: int = 0) -> dict:
+    """Finger study (module docstring); ``robust``: prior draws of the pseudo-Bayesian design."""
     from exo_opt.experiment.design import ExperimentSettings, design_experiment
     from exo_opt.experiment.fisher import FisherModel
     from exo_opt.experiment.study import monte_carlo_noise
     from exo_opt.problems import load_problem
 
     task = load_problem(ROOT / "problems" / "finger_calibration.toml")
-    design = design_experiment(task, ExperimentSettings(criterion=criterion, design="samples"))
+    design = design_experiment(task, ExperimentSettings(criterion=criterion, design="samples", robust=robust))
     out = {"design_time_s": design.solver["time_s"], "greedy_time_s": design.baseline["time_s"],
            "criterion": {"default": design.cost_default, "designed": design.cost_designed,
                          "greedy_d": design.baseline["criterion"]}}
@@ -176,14 +177,14 @@ def main(argv=None):
     ap.add_argument("--criterion", default="d")
     ap.add_argument("--rows", nargs="+", default=["designed", "random"], help="finger: which fit rows")
     ap.add_argument("--robust", type=int, default=0,
-                    help="arm: pseudo-Bayesian design over this many prior draws (0: local design)")
+                    help="pseudo-Bayesian design over this many prior draws (0: local design)")
     a = ap.parse_args(argv)
     if a.which == "arm-bound":
         out = arm_bound(a.offsets, a.data)
     elif a.which == "arm":
         out = arm(a.geometries, a.data, a.samples, design_settings={"robust": a.robust, "criterion": a.criterion})
     else:
-        out = finger(a.runs, a.criterion, rows=a.rows)
+        out = finger(a.runs, a.criterion, rows=a.rows, robust=a.robust)
     print(json.dumps(out, indent=1))
     return out
 
