@@ -386,6 +386,10 @@ def test_design_experiment_robust_option_and_bad_values(tmp_path, capsys):
     assert r["draws"] == 3 and r["seed"] == 0
     assert r["criterion"]["designed"] < r["criterion"]["default"]
     assert set(r["half_width_95_rms"]["designed"]) == set(ex["parameters"]["designed"])
+    assert all(ex["units"][f"robust.half_width_95_rms.{n}"] == "m" for n in r["half_width_95_rms"]["designed"])
+    # the robust half-widths are the RMS over draws at their own θ_j: not the nominal ones
+    hw0 = {n: v["half_width_95"] for n, v in ex["parameters"]["designed"].items()}
+    assert any(abs(r["half_width_95_rms"]["designed"][n] - hw0[n]) > 0.05 * hw0[n] for n in hw0)
     capsys.readouterr()
     rc = _cli(["design-experiment", str(PROBLEMS / "finger_calibration.toml"), "--out", str(tmp_path / "b"),
                "--robust", "-2"])

@@ -141,7 +141,8 @@ class ExperimentDesign:
             out["baseline"] = self.baseline
         if self.robust:
             out["robust"] = self.robust
-            out["units"].update({"robust.half_width_95_rms": "SI of each parameter (m)"})
+            out["units"].update({f"robust.half_width_95_rms.{n}": unit_label(self.units.get(n, ""))
+                                 for n in self.names})
         if self.rows is not None:
             out["rows"] = [int(r) for r in self.rows]
         if self.limits is not None:
