@@ -454,3 +454,30 @@ def test_e_optimal_trajectory_raises_the_smallest_eigenvalue(shared):
     assert lam_min(e.U) > lam_min(start) + 0.05
     assert lam_min(e.U) > lam_min(d.U) + 0.03
     assert e.cost == pytest.approx(-lam_min(e.U), rel=0.02)
+
+
+def test_calibration_with_robust_designed_selection(finger_setup):
+    """[samples] selection = "designed", robust = 3: the rows of the pseudo-Bayesian design
+    (stack of the pools at the prior draws), not the local ones; bad values are one-line errors."""
+    from exo_opt.calibration.file import load
+    from exo_opt.config import read_toml
+    from exo_opt.errors import ProblemError
+    from exo_opt.experiment import selection
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+
+    path = PROBLEMS / "finger_calibration.toml"
+    table = read_toml(path)
+    table["samples"] = {"selection": "designed", "count": 30, "criterion": "d", "robust": 3}
+    pb = load(path, table).problem()
+    rows = pb.fit_rows()
+    task, pb0, fm, _ = finger_setup
+    U = pb0.input_matrix(pb0.data)
+    pool = fm.pool(U)
+    M4 = np.stack([FisherModel(pb0, task.model, theta=t).pool(U).M for t in prior_draws(pb0, 3, 0)])
+    rob = selection.optimal(M4, fm.prior, 30, "d", pool.ok)
+    loc = selection.optimal(pool.M, fm.prior, 30, "d", pool.ok)
+    assert np.array_equal(np.sort(rows), rob.rows) and not np.array_equal(rob.rows, loc.rows)
+    for bad in (-1, 1.5):
+        table["samples"]["robust"] = bad
+        with pytest.raises(ProblemError, match="robust"):
+            load(path, table).problem()

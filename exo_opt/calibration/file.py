@@ -259,10 +259,10 @@ def _selection(path: Path, table: dict):
 
     where = f"{path}: [samples]"
     s = _table(table, "samples", str(path))
-    check_keys(s, {"selection", "count", "decimate", "criterion"}, where)
+    check_keys(s, {"selection", "count", "decimate", "criterion", "robust"}, where)
     count = int(number(s, "count", where, positive=True)) if "count" in s else None
     return SampleSelection(s.get("selection", "all"), count, int(number(s, "decimate", where, 1, positive=True)),
-                           s.get("criterion", "d"))
+                           s.get("criterion", "d"), number(s, "robust", where, 0, nonnegative=True))
 
 
 def _solver(path: Path, table: dict):

@@ -207,8 +207,10 @@ def optimal(M: np.ndarray, prior: np.ndarray, n: int, criterion: str = "d", ok: 
 def designed_rows(problem) -> np.ndarray:
     """Rows of ``problem.data`` for ``[samples] selection = "designed"``: the optimal design
     (criterion ``problem.selection.criterion``, ``count`` rows after decimation) from the
-    recording's rows at the nominal θ₀ (only the inputs are used, never the measurements)."""
-    from exo_opt.experiment.fisher import FisherModel
+    recording's rows at the nominal θ₀ (only the inputs are used, never the measurements);
+    with ``[samples] robust = R`` the pseudo-Bayesian design over R prior draws (seed 0),
+    candidates the rows usable at θ₀, as ``design-experiment --robust R``."""
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
 
     sel = problem.selection
     crit = criteria.check(sel.criterion)
@@ -222,5 +224,15 @@ def designed_rows(problem) -> np.ndarray:
         U_val = problem.input_matrix(problem.validation_data)
         U_val = U_val[:, np.linspace(0, U_val.shape[1] - 1, min(200, U_val.shape[1])).round().astype(int)]
         T, n_t = criteria.target_matrix(fisher.target_sensitivities(U_val, problem.validation_channels))
-    out = optimal(pool.M, fisher.prior, int(sel.count), crit, pool.ok, T, n_t)
+    M = pool.M
+    if sel.robust:
+        fishers = [FisherModel(problem, theta=th) for th in prior_draws(problem, sel.robust, 0)]
+        M = np.stack([f.pool(pool.U).M for f in fishers])
+        if crit == "target":
+            Ts = []
+            for f in fishers:
+                Tj, nj = criteria.target_matrix(f.target_sensitivities(U_val, problem.validation_channels))
+                Ts.append(Tj / max(nj, 1))
+            T, n_t = Ts, 1
+    out = optimal(M, fisher.prior, int(sel.count), crit, pool.ok, T, n_t)
     return base[out.rows]

@@ -272,13 +272,15 @@ class SampleSelection:
     mode: "all" | "random" (count rows without replacement) | "uniform" (count rows evenly
     spaced) | "designed" (count rows chosen by optimal experiment design, criterion
     "d" | "a" | "e" | "target", see :mod:`exo_opt.experiment.selection`; the problem picks them,
-    :meth:`CalibrationProblem.fit_rows`); decimate: keep every k-th row first.
+    :meth:`CalibrationProblem.fit_rows`); decimate: keep every k-th row first; robust: for
+    "designed", the number of prior draws of a pseudo-Bayesian design (0: local design).
     """
 
     mode: str = "all"
     count: int | None = None
     decimate: int = 1
     criterion: str = "d"
+    robust: int = 0
 
     def __post_init__(self):
         if self.mode not in SELECTIONS:
@@ -287,6 +289,10 @@ class SampleSelection:
             raise ProblemError(f"decimate must be >= 1, got {self.decimate}")
         if self.mode != "all" and (self.count is None or self.count < 1):
             raise ProblemError(f"sample selection '{self.mode}' needs count >= 1")
+        if isinstance(self.robust, bool) or not float(self.robust).is_integer() or self.robust < 0:
+            raise ProblemError(f"sample selection: robust must be a whole number >= 0 (prior draws), "
+                               f"got {self.robust!r}")
+        self.robust = int(self.robust)
 
     def n_selected(self, n_rows: int) -> int:
         n = len(range(0, n_rows, self.decimate))
