@@ -266,3 +266,218 @@ def test_finger_study_example_runs():
     d = out["designed"]
     assert d["success_rate"] == 1.0 and set(d["median_validation_rms_deg"]) == {"mcp", "pip"}
     assert 0.0 < d["median_validation_rms_deg"]["mcp"] < 10.0
+
+
+def test_candidates_whose_loops_do_not_close_are_left_out_of_the_pool(finger_setup):
+    """A pose where the chain does not assemble at θ₀ has no defined information: the
+    robust numeric closure (Pinocchio fallback, a different path from the pool's loop
+    residual check) fails there, and the pool marks it unusable; nearly every pose it closes
+    is a candidate, and the designed samples are all closed poses."""
+    from exo_opt.experiment import selection
+
+    task, pb, fm, pool = finger_setup
+    _, closed = pb.model.close(pb.theta_nominal, pool.U)
+    assert 5 <= int((~closed).sum()) < len(closed) // 2  # the recording does leave the workspace
+    assert not np.any(pool.ok & ~closed)
+    assert int((pool.ok & closed).sum()) >= 0.98 * int(closed.sum())
+    assert np.all(pool.B[~pool.ok] == 0.0)
+    rows = selection.optimal(pool.M, fm.prior, 20, "d", pool.ok).rows
+    assert np.all(closed[rows])
+
+
+def test_prior_draws_follow_the_prior_with_a_fixed_seed(shared):
+    from exo_opt.errors import ProblemError
+    from exo_opt.experiment.fisher import prior_draws
+
+    _, pb, _ = _arm(shared)
+    p = pb.params
+    d = prior_draws(pb, 400, 3)
+    assert d.shape == (400, len(p.names))
+    np.testing.assert_array_equal(d, prior_draws(pb, 400, 3))
+    assert not np.array_equal(d, prior_draws(pb, 400, 4))
+    fixed = np.setdiff1d(np.arange(len(p.names)), p.free)
+    np.testing.assert_array_equal(d[:, fixed], np.repeat(pb.theta_nominal[None, fixed], 400, axis=0))
+    inside = d[:, p.free]
+    assert np.all(inside >= p.lower[p.free]) and np.all(inside <= p.upper[p.free])
+    # spread of the unclipped components about θ₀ ≈ the prior σ (two-sided)
+    sd = np.sqrt(np.mean((inside - pb.theta_nominal[p.free]) ** 2, axis=0))
+    unclipped = np.mean((inside == p.lower[p.free]) | (inside == p.upper[p.free]), axis=0) < 0.01
+    assert unclipped.sum() >= 10
+    ratio = sd[unclipped] / p.std[p.free][unclipped]
+    assert np.all(ratio > 0.85) and np.all(ratio < 1.15)
+    with pytest.raises(ProblemError, match="prior draws must be >= 1"):
+        prior_draws(pb, 0)
+    no_prior = SimpleNamespace(name="flat", theta_nominal=pb.theta_nominal,
+                               params=SimpleNamespace(std=np.full(len(p.names), np.inf), free=p.free,
+                                                      n_free=p.n_free))
+    with pytest.raises(ProblemError, match="needs a prior"):
+        prior_draws(no_prior, 4)
+
+
+def test_the_local_information_is_blind_to_a_squared_offset_and_a_prior_draw_is_not(shared):
+    """Cable arm: the forearm cuff's y offset enters the elbow cables only through
+    s = P_E.y + P_F.y − P_U.y squared, so at the nominal s = 0 no motion gives information on
+    P_F.y (a local design cannot see it); at a prior draw with s ≠ 0 the same motion does."""
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+
+    task, pb, fm = _arm(shared)
+    U = pb.input_matrix(pb.data)[:, ::10]
+    names = fm.names
+    k = names.index("P_F.y")
+    I0 = fm.information(fm.pool(U)) - fm.prior
+    assert I0[k, k] < 1e-12 * np.max(np.diag(I0))
+    th = prior_draws(pb, 4, 0)
+    s = [t[pb.params.names.index("P_E.y")] + t[pb.params.names.index("P_F.y")] - t[pb.params.names.index("P_U.y")]
+         for t in th]
+    assert min(abs(v) for v in s) > 1e-3
+    Ij = FisherModel(pb, task.model, theta=th[0])
+    I1 = Ij.information(Ij.pool(U)) - Ij.prior
+    assert I1[k, k] > 1e-3 * np.max(np.diag(I1))
+
+
+def test_robust_selection_minimizes_the_mean_criterion_over_draws(finger_setup):
+    from exo_opt.experiment import criteria, selection
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+
+    task, pb, fm, pool = finger_setup
+    draws = prior_draws(pb, 4, 0)
+    pools = [FisherModel(pb, task.model, theta=t).pool(pool.U) for t in draws]
+    M4 = np.stack([p.M for p in pools])
+    rob = selection.optimal(M4, fm.prior, 20, "d", pool.ok)
+    loc = selection.optimal(pool.M, fm.prior, 20, "d", pool.ok)
+    greedy = selection.greedy(M4, fm.prior, 20, "d", pool.ok)
+
+    def mean_cost(rows):  # by hand, one draw at a time
+        return np.mean([criteria.cost("d", fm.prior + p.M[rows].sum(0)) for p in pools])
+
+    assert rob.cost == pytest.approx(mean_cost(rob.rows), rel=1e-12)
+    assert rob.cost <= greedy.cost + 1e-9
+    assert rob.cost < mean_cost(loc.rows)   # the local design is not the robust optimum
+    assert not np.array_equal(rob.rows, loc.rows)
+
+
+def test_robust_trajectory_objective_is_the_mean_over_draws(shared):
+    from exo_opt.experiment import criteria
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+    from exo_opt.experiment.trajectory import Limits, design_trajectory
+
+    task, pb, fm = _arm(shared)
+    lim = Limits((-0.6981, -0.1745, -0.5236, 0.0), (0.6981, 1.2217, 0.5236, 1.7453), 1.0, 60.0, 50.0)
+    draws = prior_draws(pb, 3, 0)
+    d = design_trajectory(fm, lim, 12.0, 100, "d", harmonics=2, quadrature=30, max_iter=20, thetas=draws)
+    assert np.all(d.U >= np.array(lim.lower)[:, None]) and np.all(d.U <= np.array(lim.upper)[:, None])
+    assert d.cost < d.cost_start - 1.0
+    exact = []
+    for th in draws:  # the information on the bench-rate samples, each at its own θ_j
+        fj = FisherModel(pb, task.model, theta=th)
+        exact.append(criteria.cost("d", fj.information(fj.pool(d.U), np.full(600, 100 / 600))))
+    assert abs(np.mean(exact) - d.cost) < 0.05 * abs(d.cost)
+    local = criteria.cost("d", fm.information(fm.pool(d.U), np.full(600, 100 / 600)))
+    assert abs(local - d.cost) > 1e-3   # the draws do change the objective
+
+
+def test_design_experiment_robust_option_and_bad_values(tmp_path, capsys):
+    out = tmp_path / "rob"
+    rc = _cli(["design-experiment", str(PROBLEMS / "finger_calibration.toml"), "--out", str(out),
+               "--samples", "30", "--robust", "3"])
+    assert rc == 0
+    ex = json.loads((out / "experiment.json").read_text())
+    r = ex["robust"]
+    assert r["draws"] == 3 and r["seed"] == 0
+    assert r["criterion"]["designed"] < r["criterion"]["default"]
+    assert set(r["half_width_95_rms"]["designed"]) == set(ex["parameters"]["designed"])
+    assert all(ex["units"][f"robust.half_width_95_rms.{n}"] == "m" for n in r["half_width_95_rms"]["designed"])
+    # the robust half-widths are the RMS over draws at their own θ_j: not the nominal ones
+    hw0 = {n: v["half_width_95"] for n, v in ex["parameters"]["designed"].items()}
+    assert any(abs(r["half_width_95_rms"]["designed"][n] - hw0[n]) > 0.05 * hw0[n] for n in hw0)
+    capsys.readouterr()
+    rc = _cli(["design-experiment", str(PROBLEMS / "finger_calibration.toml"), "--out", str(tmp_path / "b"),
+               "--robust", "-2"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--robust must be >= 0" in err[0]
+    from exo_opt.config import read_toml
+    from exo_opt.calibration.file import load
+    from exo_opt.errors import ProblemError
+    from exo_opt.experiment.design import ExperimentSettings, resolve_settings
+
+    table = read_toml(PROBLEMS / "finger_calibration.toml")
+    table["experiment"] = {"design": "samples", "robust": 2.5}
+    with pytest.raises(ProblemError, match="robust must be an integer >= 0"):
+        resolve_settings(load(PROBLEMS / "finger_calibration.toml", table), ExperimentSettings())
+
+
+def test_smooth_e_surrogate_brackets_the_smallest_eigenvalue(rng):
+    import casadi as ca
+
+    from exo_opt.experiment.selection import E_POWER, symbolic_cost
+
+    A = rng.standard_normal((6, 6))
+    I = A @ A.T + np.diag([1e-2, 1, 10, 100, 1e3, 1e4])
+    lam = np.linalg.eigvalsh(I)
+    S = ca.SX.sym("I", 6, 6)
+    v = float(ca.Function("f", [S], [symbolic_cost("e", S)])(I))
+    assert v == pytest.approx(np.log(np.sum(lam ** -float(E_POWER))) / E_POWER, rel=1e-9)
+    assert -np.log(lam[0]) <= v <= -np.log(lam[0]) + np.log(6) / E_POWER
+
+
+def test_e_optimal_trajectory_raises_the_smallest_eigenvalue(shared):
+    """Cable arm without the unidentifiable P_F.y (P_E.y − P_F.y has no information on any
+    path): the E-optimal path (smooth surrogate, robust over 3 prior draws) has a larger
+    mean λ_min, computed exactly on the bench-rate samples, than the start and than the
+    D-optimal path under the same settings."""
+    from exo_opt.calibration.file import load
+    from exo_opt.config import read_toml
+    from exo_opt.experiment import criteria
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+    from exo_opt.experiment.trajectory import Limits, _start, design_trajectory
+
+    path = PROBLEMS / "cable_arm_calibration.toml"
+    table = read_toml(path)
+    for b in table["parameters"]:
+        if b["name"] == "P_F":
+            b["components"] = ["P_F.x", "P_F.z"]
+    task = load(path, table)
+    pb = task.problem(shared / "data" / "cable_arm" / "arm_dev.csv")
+    fm = FisherModel(pb, task.model)
+    lim = Limits((-0.6981, -0.1745, -0.5236, 0.0), (0.6981, 1.2217, 0.5236, 1.7453), 1.0, 60.0, 50.0)
+    draws = prior_draws(pb, 3, 0)
+    fms = [FisherModel(pb, task.model, theta=th) for th in draws]
+
+    def lam_min(U):
+        return np.mean([-criteria.cost("e", f.information(f.pool(U), np.full(U.shape[1], 100 / U.shape[1])))
+                        for f in fms])
+
+    e = design_trajectory(fm, lim, 12.0, 100, "e", harmonics=2, quadrature=30, max_iter=40, thetas=draws)
+    d = design_trajectory(fm, lim, 12.0, 100, "d", harmonics=2, quadrature=30, max_iter=40, thetas=draws)
+    start = _start(lim, 4, 2, 12.0)(e.t)
+    assert np.all(e.U >= np.array(lim.lower)[:, None]) and np.all(e.U <= np.array(lim.upper)[:, None])
+    assert lam_min(e.U) > lam_min(start) + 0.05
+    assert lam_min(e.U) > lam_min(d.U) + 0.03
+    assert e.cost == pytest.approx(-lam_min(e.U), rel=0.02)
+
+
+def test_calibration_with_robust_designed_selection(finger_setup):
+    """[samples] selection = "designed", robust = 3: the rows of the pseudo-Bayesian design
+    (stack of the pools at the prior draws), not the local ones; bad values are one-line errors."""
+    from exo_opt.calibration.file import load
+    from exo_opt.config import read_toml
+    from exo_opt.errors import ProblemError
+    from exo_opt.experiment import selection
+    from exo_opt.experiment.fisher import FisherModel, prior_draws
+
+    path = PROBLEMS / "finger_calibration.toml"
+    table = read_toml(path)
+    table["samples"] = {"selection": "designed", "count": 30, "criterion": "d", "robust": 3}
+    pb = load(path, table).problem()
+    rows = pb.fit_rows()
+    task, pb0, fm, _ = finger_setup
+    U = pb0.input_matrix(pb0.data)
+    pool = fm.pool(U)
+    M4 = np.stack([FisherModel(pb0, task.model, theta=t).pool(U).M for t in prior_draws(pb0, 3, 0)])
+    rob = selection.optimal(M4, fm.prior, 30, "d", pool.ok)
+    loc = selection.optimal(pool.M, fm.prior, 30, "d", pool.ok)
+    assert np.array_equal(np.sort(rows), rob.rows) and not np.array_equal(rob.rows, loc.rows)
+    for bad in (-1, 1.5):
+        table["samples"]["robust"] = bad
+        with pytest.raises(ProblemError, match="robust"):
+            load(path, table).problem()
