@@ -166,6 +166,7 @@ def cases(quick: bool) -> list[BenchCase]:
                              repeats=max(1, reps // 3)))
         out.append(BenchCase("calibration_cable_arm_seed_pinv", "seed linearized pinv iteration (eq. 9-13), "
                              "judged by accuracy", _vs_seed(data), repeats=1,
+                             warmup=not quick,   # an accuracy case: the timed call is enough
                              goal=Goal(check=lambda i: i["exo_opt validation RMS not worse"],
                                        check_text="exo_opt validation RMS ≤ the seed's on every channel")))
     return out

@@ -4,7 +4,9 @@ on mixed hidden-effect recordings).
 
 * ``diagnosis_20k_recording``: the bench protocol (40 s at 500 Hz) with backlash and a time
   delay hidden; baseline: exhaustive search — every single effect and pair fitted with
-  SciPy ``least_squares`` (finite differences on the exact simulator), chosen by BIC.
+  SciPy ``least_squares`` (finite differences on the exact simulator), chosen by BIC; the
+  doctor must be ≥ 2× faster with the same answer (it does more: out-of-sample acceptance,
+  backward pass, ambiguity and competitor fits).
 * ``diagnosis_false_positive_rate``: clean recordings over many seeds (100; bench protocol
   of 20, 30 and 40 s), fraction with any named effect; baseline: a residual-whiteness detector (Ljung–Box p < 0.05 on the nominal
   residual, MATLAB ``resid`` style), which only says "something is wrong".
@@ -245,8 +247,13 @@ def cases(quick: bool) -> list[BenchCase]:
     not_judged = " — not judged in quick mode ({} recordings of 20 s)"
     return [
         BenchCase("diagnosis_20k_recording", "exhaustive singles+pairs, scipy least_squares (exact model)",
-                  _case_20k, repeats=1, target="≤ 30 s for a 20 k-sample recording, per stage reported",
-                  goal=Goal(max_s=30.0), warmup=not quick),
+                  _case_20k, repeats=1,
+                  target="≤ 30 s for a 20 k-sample recording, per stage reported; ≥ 2× faster than the "
+                         "exhaustive search, same answer",
+                  goal=Goal(max_s=30.0, min_ratio=2.0,
+                            check=lambda i: sorted(i["named"]) == sorted(i["baseline_named"]),
+                            check_text="same effect set as the exhaustive search"),
+                  warmup=not quick),
         BenchCase("diagnosis_false_positive_rate", "Ljung-Box whiteness detector on the nominal residual",
                   lambda: _case_false_positives(quick), repeats=1,
                   target="false-positive rate ≤ 5 % over 100 clean recordings"

@@ -63,6 +63,10 @@ def autocorrelation(r: np.ndarray, max_lag: int) -> np.ndarray:
     den = float(r @ r)
     if den == 0:
         return np.concatenate([[1.0], np.zeros(max_lag)])
+    if max_lag <= 64:   # a few lags: direct sums, O(n·max_lag), cheaper than the full FFT
+        lags = range(min(max_lag, n - 1) + 1)
+        out = np.array([float(r[: n - k] @ r[k:]) for k in lags])
+        return np.concatenate([out, np.zeros(max_lag + 1 - out.size)]) / den
     full = signal.correlate(r, r, mode="full", method="fft")[n - 1: n + max_lag]
     return full / den
 
