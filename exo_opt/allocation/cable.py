@@ -175,7 +175,7 @@ class TensionDistribution:
 
         (rows: the n_j torque equalities, then the n_c tension bounds). Returns
         [Px, q, Ax, l, u]; the least-violating QP is the one of :meth:`qp_expr`."""
-        nc, nj = self.nc, self.nj
+        nc = self.nc
         ts = P["t_scale"]
         lo = ca.fmax(P["t_min"], P["pretension"]) / ts
         hi = P["t_max"] / ts

@@ -243,7 +243,6 @@ def cases(quick: bool) -> list[BenchCase]:
 
     def cable_c():
         from exo_opt.allocation.dense_qp import ActiveSetTensions
-        from exo_opt.control.codegen import CStep, cached_build
 
         prob, U, As, taus = _cable_sequence(n_cable)
         dist = prob.distribution
