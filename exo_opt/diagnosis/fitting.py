@@ -47,7 +47,7 @@ from exo_opt.signals import residuals as rs
 from exo_opt.calibration import CalibrationProblem, Channel, MeasurementModel, ParameterBlock, SolverSettings
 from exo_opt.signals.recording import Recording as EngineRecording
 from exo_opt.calibration.identifiability import analyze
-from exo_opt.errors import DataError, UnknownName
+from exo_opt.errors import DataError, InvalidValue, UnknownName
 from exo_opt.diagnosis.plant import Plant, Recording, canonical
 
 
@@ -182,19 +182,34 @@ class Fit:
         return np.array([self.theta.get(d.name, d.nominal) for d in plant.nominal_defaults()])
 
 
+COVARIANCES = ("sandwich", "ar1")
+
+
 @dataclass
 class FitSettings:
     """fit_samples: about this many rows in the fitting copy; tol / max_iter: IPOPT;
     hessian: "gauss-newton" (JᵀJ, cheap to build for long series) or "exact";
     nominal_starts: extra starts of the nominal fit drawn from the priors of the plant's
     free nominal parameters (seeded; a calibration can have symmetric minima, e.g. an
-    offset that enters squared, where the nominal start is a saddle)."""
+    offset that enters squared, where the nominal start is a saddle); covariance: standard
+    errors of a fit, "sandwich" (autocorrelation-consistent, :meth:`Fitter.sandwich_standard_errors`)
+    or "ar1" (Gauss–Newton inflated by one AR(1) factor, :meth:`Fitter.scaled_standard_errors`);
+    bandwidth: Bartlett bandwidth of the sandwich [samples] (None: :meth:`Fitter.bandwidth`)."""
 
     fit_samples: int = 1000
     tol: float = 1e-7
     max_iter: int = 80
     hessian: str = "gauss-newton"
     nominal_starts: int = 4
+    covariance: str = "sandwich"
+    bandwidth: int | None = None
+
+    def __post_init__(self):
+        if self.covariance not in COVARIANCES:
+            raise UnknownName("covariance", str(self.covariance), COVARIANCES, where="fit settings")
+        if self.bandwidth is not None and (isinstance(self.bandwidth, bool) or not isinstance(self.bandwidth, int)
+                                           or self.bandwidth < 0):
+            raise InvalidValue(f"fit settings: bandwidth must be a whole number of samples ≥ 0, got {self.bandwidth!r}")
 
 
 @dataclass
@@ -388,10 +403,19 @@ class Fitter:
         return J / np.repeat([self.sigma[c] for c in self.plant.channels], self.copy(names).n)[:, None]
 
     def standard_errors(self, f: Fit) -> dict[str, float]:
+        """Standard errors of a full fit [SI] (``FitSettings.covariance``): the sandwich
+        (:meth:`sandwich_standard_errors`, default) or the scaled Gauss–Newton one
+        (:meth:`scaled_standard_errors`)."""
+        if self.settings.covariance == "sandwich":
+            return self.sandwich_standard_errors(f)
+        return self.scaled_standard_errors(f)
+
+    def scaled_standard_errors(self, f: Fit) -> dict[str, float]:
         """Standard errors of a full fit [SI]: the engine's identifiability analysis
         (:func:`~exo_opt.calibration.identifiability.analyze`: Gauss–Newton covariance with the
         priors) of the quadrature Jacobian scaled to the full recording (×√(N/n_fit)) with
-        the full-rate residual variance χ²/N, inflated by √(N/N_eff) for autocorrelation."""
+        the full-rate residual variance χ²/N, inflated by √(N/N_eff) for autocorrelation
+        (one AR(1) factor for every parameter)."""
         m = self.model(f.names)
         names = m.parameter_names()
         th = np.array([f.theta[k] for k in names])
@@ -401,6 +425,81 @@ class Fitter:
         ident = analyze(J, names, np.ones(len(names)), std, th, c_full * max(J.shape[0] - len(names), 1))
         infl = np.sqrt(max(1.0, f.n / max(f.n_eff, 1.0)))
         return {k: float(v * infl) for k, v in ident.standard_errors.items()}
+
+    def scores(self, f: Fit) -> tuple[np.ndarray, np.ndarray, int]:
+        """Full-rate score contributions of a fit: (S, JᵀJ, bandwidth).
+
+        S (N × p): s_t = Σ_c J_c,t r_c,t with r_c,t = e_c,t/σ_c the weighted exact residual
+        and J_c,t = ∂ŷ_c,t/∂θ / σ_c the smooth chain's Jacobian, linearly interpolated in time
+        between the fitting rows (it varies on the time scale of the inputs, the rows resolve
+        it; memory effects keep their turning points among the rows); JᵀJ = Σ_t,c J_c,t J_c,tᵀ;
+        bandwidth [samples]: :meth:`bandwidth` of S."""
+        m = self.model(f.names)
+        names = m.parameter_names()
+        th = np.array([f.theta[k] for k in names])
+        cp = self.copy(f.names)
+        chans = self.plant.channels
+        Jw = self._weighted_jacobian(f.names, th).reshape(len(chans), cp.n, len(names)) / cp.weights[None, :, None]
+        n = len(self.rec)
+        t = np.arange(n, dtype=float)
+        S = np.zeros((n, len(names)))
+        JtJ = np.zeros((len(names), len(names)))
+        for i, c in enumerate(chans):
+            Jc = np.column_stack([np.interp(t, cp.rows, Jw[i, :, k]) for k in range(len(names))])
+            S += Jc * (f.residuals[c] / self.sigma[c])[:, None]
+            JtJ += Jc.T @ Jc
+        return S, JtJ, self.bandwidth(S)
+
+    def bandwidth(self, S: np.ndarray) -> int:
+        """Bartlett bandwidth L [samples] of the sandwich: ``FitSettings.bandwidth`` if set;
+        else the plant's correlation length when its signal processing sets one
+        (:meth:`~exo_opt.diagnosis.plant.Plant.correlation_samples`, e.g. one period of the
+        rigid-body conditioning cut-off); else the data-dependent AR(1) plug-in rule on the
+        score contributions S (:func:`~exo_opt.signals.residuals.bartlett_bandwidth`,
+        Andrews 1991), which widens the window for correlated scores and leaves white ones
+        to the White estimate. Never more than N/4."""
+        if self.settings.bandwidth is not None:
+            return int(self.settings.bandwidth)
+        hint = self.plant.correlation_samples(self.rec)
+        if hint is not None:
+            return int(min(max(hint, 0), S.shape[0] // 4))
+        return rs.bartlett_bandwidth(S)
+
+    def sandwich_standard_errors(self, f: Fit) -> dict[str, float]:
+        """Heteroskedasticity- and autocorrelation-consistent (sandwich) standard errors of a
+        full fit [SI].
+
+        The MAP estimate solves g(θ̂) = Σ_t s_t(θ̂) + P⁻¹(θ̂ − θ_off) = 0 (module docstring;
+        P = diag(σ_p²) the priors, s_t the full-rate score contributions, :meth:`scores`);
+        linearizing, θ̂ − θ* ≈ −B⁻¹ Σ_t s_t with the bread B = JᵀJ + P⁻¹ (Gauss–Newton
+        Hessian of the objective, the priors' information in it), so
+
+            Cov θ̂ = B⁻¹ Ω̂ B⁻¹,   Ω̂ = Newey–West long-run covariance of the s_t
+            (:func:`~exo_opt.signals.residuals.long_run_covariance`, bandwidth :meth:`bandwidth`)
+
+        and se = √diag. Each parameter sees the residual spectrum through its own regressor:
+        a parameter whose Jacobian overlaps the band where the residual is correlated (e.g.
+        filtered-acceleration errors for a rotor inertia) gets the wider interval, a slow
+        one (friction) the narrower. White residuals and no prior give back the plain
+        c·(JᵀJ)⁻¹ with c = χ²/N. A direction neither data nor prior fix has an infinite
+        error, as in :func:`~exo_opt.calibration.identifiability.analyze`."""
+        m = self.model(f.names)
+        names = m.parameter_names()
+        if not names:
+            return {}
+        S, JtJ, L = self.scores(f)
+        std = np.array([d.std for d in m.parameter_defaults()])
+        B = JtJ + np.diag(np.where(np.isfinite(std), 1.0 / np.where(np.isfinite(std), std, 1.0) ** 2, 0.0))
+        scale = np.sqrt(np.maximum(np.diag(B), 1e-300))
+        Bs = B / np.outer(scale, scale)
+        eh, Vh = np.linalg.eigh(Bs)
+        free_dir = eh <= 1e-12 * max(eh.max(), 1e-300)
+        Binv = (Vh * np.where(free_dir, 0.0, 1.0 / np.where(free_dir, 1.0, eh))) @ Vh.T / np.outer(scale, scale)
+        cov = Binv @ rs.long_run_covariance(S, L) @ Binv
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        if free_dir.any():
+            se = np.where(np.any(np.abs(Vh[:, free_dir]) > 1e-6, axis=1), np.inf, se)
+        return {k: float(v) for k, v in zip(names, se)}
 
     def evaluate(self, names, theta: dict[str, float]) -> Fit:
         """Exact full-rate evaluation of an effect set with parameter values ``theta``."""

@@ -113,6 +113,13 @@ class Plant:
     def unmeasured_signals(self, rec: Recording, effects: list[fx.Effect], nominal=None) -> dict:
         raise NotImplementedError
 
+    def correlation_samples(self, rec: Recording) -> int | None:
+        """Lags [samples] over which the plant's own signal processing correlates the fit
+        residual (e.g. a low-pass applied to the inputs), used as the Bartlett bandwidth of
+        the fits' sandwich covariance (:meth:`~exo_opt.diagnosis.fitting.Fitter.bandwidth`);
+        None: the plant does not know (raw inputs), the bandwidth comes from the data."""
+        return None
+
     def effect_channels(self, effect: fx.Effect) -> list[str]:
         """Channels an effect changes (measurement effects name theirs; others: all)."""
         ch = getattr(effect, "channel", None)

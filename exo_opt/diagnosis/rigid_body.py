@@ -224,3 +224,17 @@ class JointPlant(Plant):
 
     def effect_channels(self, effect):
         return [self.torque]
+
+    def correlation_samples(self, rec):
+        """⌈1/(f_c Δt)⌉ samples, one period of the conditioning cut-off f_c [Hz] (from the
+        recording's ``conditioning`` facts; None without them). Velocities and accelerations
+        are low-pass filtered at f_c, so their errors — and the torque residual they leave —
+        are band-limited to f_c: the residual's autocorrelation swings through a positive
+        and a negative lobe within about one period 1/f_c, and a Bartlett window of that
+        length sums both (a shorter one keeps only the positive lobe and over-counts, a much
+        longer one adds the slow, fitted-away structure and under-counts)."""
+        fc = (rec.meta or {}).get("conditioning", {}).get("cutoff_hz")
+        if not fc or len(rec) < 2:
+            return None
+        dt = float(np.median(np.diff(rec.t)))
+        return int(np.ceil(1.0 / (float(fc) * dt)))

@@ -210,3 +210,78 @@ def gaussian_ic(rss: float, n_eff: float, n_params: int, kind: str = "bic", n: i
     if kind == "aic":
         return float(base + 2 * n_params)
     raise InvalidValue(f"kind '{kind}' not in bic, aic")
+
+
+# ------------------------------------------------ autocorrelation-consistent covariance
+def long_run_covariance(scores: np.ndarray, bandwidth: int) -> np.ndarray:
+    """Newey–West (Bartlett-kernel) long-run covariance of a sum of score contributions.
+
+    For per-sample contributions s_t (rows of ``scores``, N × p) of an estimating equation
+    g = Σ_t s_t, the variance of g under heteroskedastic, autocorrelated (stationary over
+    the correlation length) s_t is estimated by
+
+        Ω̂ = Γ̂_0 + Σ_{h=1}^{L} (1 − h/(L+1)) (Γ̂_h + Γ̂_hᵀ),     Γ̂_h = Σ_t s_t s_{t+h}ᵀ
+
+    with L = ``bandwidth`` [samples]. The Bartlett weights make Ω̂ positive semi-definite
+    for every L (they are the autocorrelation of a box of L+1 samples); L = 0 is the
+    heteroskedasticity-only (White) estimate. The sums are not divided by N: Ω̂ ≈ Var(g).
+    """
+    S = np.asarray(scores, dtype=float)
+    S = S.reshape(S.shape[0], -1)
+    n = S.shape[0]
+    L = int(min(max(int(bandwidth), 0), max(n - 1, 0)))
+    if L <= 8:
+        out = S.T @ S
+        for h in range(1, L + 1):
+            G = S[:-h].T @ S[h:]
+            out += (1.0 - h / (L + 1.0)) * (G + G.T)
+        return out
+    # long windows in the frequency domain: Ω̂ = (1/M) Σ_k Ŵ_k F_k^H F_k with F the DFT of the
+    # zero-padded scores (M ≥ N + L: no wrap-around) and Ŵ ≥ 0 the DFT of the Bartlett weights
+    m = 1 << int(np.ceil(np.log2(n + L + 1)))
+    F = np.fft.rfft(S, n=m, axis=0)
+    w = np.zeros(m)
+    h = np.arange(L + 1)
+    w[: L + 1] = 1.0 - h / (L + 1.0)
+    w[m - L:] = w[1: L + 1][::-1]
+    W = np.fft.rfft(w).real
+    c = np.full(F.shape[0], 2.0)
+    c[0] = 1.0
+    if m % 2 == 0:
+        c[-1] = 1.0
+    out = ((F.conj() * (c * W)[:, None]).T @ F).real / m
+    return 0.5 * (out + out.T)
+
+
+def bartlett_bandwidth(scores: np.ndarray, max_fraction: float = 0.25) -> int:
+    """Data-dependent Bartlett bandwidth L [samples] for :func:`long_run_covariance`
+    (Andrews 1991, AR(1) plug-in, the rule Newey–West 1994 refine).
+
+    Each score column a (scaled to unit variance) is summarized by an AR(1) fit, lag-1
+    autocorrelation ρ_a and innovation variance σ_a² = 1 − ρ_a²; the asymptotically
+    MSE-optimal Bartlett bandwidth is
+
+        S_T = 1.1447 (α̂ N)^{1/3},   α̂ = Σ_a 4ρ_a²σ_a⁴ / ((1−ρ_a)⁶(1+ρ_a)²)  /  Σ_a σ_a⁴/(1−ρ_a)⁴,
+
+    and L = ⌈S_T⌉ − 1 lags (the Bartlett weight 1 − h/(L+1) vanishes at S_T), at most
+    ``max_fraction`` × N. White scores give L = 0 (the White estimate); ρ = 0.5 at N = 3000
+    gives L ≈ 20. The rule grows like N^{1/3}, so the estimate is consistent, and it needs no
+    time scale from the plant (the same rule serves every model the fitter fits)."""
+    S = np.asarray(scores, dtype=float)
+    S = S.reshape(S.shape[0], -1)
+    n = S.shape[0]
+    if n < 4:
+        return 0
+    num, den = 0.0, 0.0
+    for a in range(S.shape[1]):
+        x = S[:, a] - S[:, a].mean()
+        if not np.any(x):
+            continue
+        rho = float(np.clip(autocorrelation(x, 1)[1], -0.97, 0.97))
+        s4 = (1.0 - rho * rho) ** 2
+        num += 4.0 * rho * rho * s4 / ((1.0 - rho) ** 6 * (1.0 + rho) ** 2)
+        den += s4 / (1.0 - rho) ** 4
+    if den <= 0:
+        return 0
+    st = 1.1447 * (num / den * n) ** (1.0 / 3.0)
+    return int(min(max(int(np.ceil(st)) - 1, 0), int(max_fraction * n)))
