@@ -65,3 +65,87 @@ def test_information_criterion_penalizes_correlated_samples_less_confidently():
     gain_corr = R.gaussian_ic(1.0, 100, 2, n=1000) - R.gaussian_ic(0.98, 100, 3, n=1000)
     assert gain_white > gain_corr
     assert gain_corr < 0  # 2 % RSS drop is not worth a parameter with 100 effective samples
+
+
+def _direct_bartlett(S, L):
+    out = S.T @ S
+    for h in range(1, L + 1):
+        G = S[:-h].T @ S[h:]
+        out += (1 - h / (L + 1)) * (G + G.T)
+    return out
+
+
+def test_long_run_covariance_is_the_bartlett_sum_and_positive_semidefinite(rng):
+    """L = 0 is SᵀS; the frequency-domain path (long windows) equals the lag sum; every
+    bandwidth gives a positive semi-definite matrix, even on a score series built to have
+    negative lag correlations."""
+    S = rng.standard_normal((1500, 3))
+    S[1:, 2] -= 0.9 * S[:-1, 2]  # negative lag-1 correlation
+    assert np.allclose(R.long_run_covariance(S, 0), S.T @ S)
+    for L in (3, 40, 400):
+        omega = R.long_run_covariance(S, L)
+        assert np.allclose(omega, _direct_bartlett(S, L), rtol=1e-10, atol=1e-8)
+        assert np.linalg.eigvalsh(omega).min() > -1e-9 * np.abs(omega).max()
+
+
+def test_bartlett_bandwidth_grows_with_correlation(rng):
+    """The AR(1) plug-in rule: white scores need (almost) no window, ρ = 0.9 a long one."""
+    n = 4000
+    w = rng.standard_normal((n, 2))
+    ar = np.zeros_like(w)
+    for k in range(1, n):
+        ar[k] = 0.9 * ar[k - 1] + w[k]
+    assert R.bartlett_bandwidth(w) <= 3
+    # α = 4ρ²/((1−ρ)²(1+ρ)²) = 89.8 for ρ = 0.9: S_T = 1.1447 (α n)^{1/3} ≈ 81 (ρ̂ = 0.89…0.91: 76…88)
+    assert 65 <= R.bartlett_bandwidth(ar) <= 100
+
+
+def _regression_study(noise, bandwidth, reps=200, n=2000, seed=3):
+    """Monte-Carlo spread of OLS slopes of y = X β + u against the mean sandwich and plain
+    standard errors; X: a slow sine and a slow random walk-like regressor (fixed), u drawn by
+    ``noise(rng, n)`` each repetition (generated outside the estimator)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n)
+    X = np.column_stack([np.sin(2 * np.pi * t / 400.0),
+                         np.convolve(rng.standard_normal(n + 199), np.ones(200) / 200, "valid")])
+    X /= X.std(axis=0)
+    XtX_inv = np.linalg.inv(X.T @ X)
+    est, se_hac, se_ols = [], [], []
+    for _ in range(reps):
+        u = noise(rng, n)
+        b = XtX_inv @ X.T @ u
+        e = u - X @ b
+        S = X * e[:, None]
+        L = bandwidth(S)
+        cov = XtX_inv @ R.long_run_covariance(S, L) @ XtX_inv
+        est.append(b)
+        se_hac.append(np.sqrt(np.diag(cov)))
+        se_ols.append(np.sqrt(np.diag(XtX_inv) * (e @ e) / (n - 2)))
+    spread = np.std(est, axis=0, ddof=1)
+    return spread / np.mean(se_hac, axis=0), spread / np.mean(se_ols, axis=0)
+
+
+def test_sandwich_error_matches_the_monte_carlo_spread_under_ar1_noise():
+    """AR(1) noise ρ = 0.7 (scipy's lfilter, not the estimator's code): with the automatic
+    bandwidth the sandwich s.e. is within ±25 % of the spread of the estimates, while the
+    plain OLS s.e. is too small by about √((1+ρ)/(1−ρ)) ≈ 2.4 for these slow regressors."""
+    from scipy.signal import lfilter
+
+    ratio_hac, ratio_ols = _regression_study(lambda rng, n: lfilter([1.0], [1.0, -0.7], rng.standard_normal(n)),
+                                             R.bartlett_bandwidth)
+    assert np.all((ratio_hac > 0.8) & (ratio_hac < 1.25)), ratio_hac
+    assert np.all(ratio_ols > 1.8), ratio_ols
+
+
+def test_sandwich_error_matches_the_monte_carlo_spread_under_band_limited_noise():
+    """Noise low-pass filtered at f_c = 0.02 of the sample rate (zero-phase Butterworth, as
+    the rigid-body conditioning filters) with a window of one cut-off period, ⌈1/(f_c Δt)⌉ = 50
+    samples (the rigid-body plant's rule): within ±25 % of the Monte-Carlo spread; the plain
+    s.e. is far too small."""
+    from scipy.signal import butter, filtfilt
+
+    b, a = butter(4, 0.02 / 0.5)
+    ratio_hac, ratio_ols = _regression_study(lambda rng, n: filtfilt(b, a, rng.standard_normal(n)) + 0.05 * rng.standard_normal(n),
+                                             lambda S: 50)
+    assert np.all((ratio_hac > 0.8) & (ratio_hac < 1.25)), ratio_hac
+    assert np.all(ratio_ols > 2.0), ratio_ols

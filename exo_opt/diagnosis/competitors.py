@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from exo_opt import effects as fx
-from exo_opt.diagnosis.fitting import Fit, Fitter
+from exo_opt.diagnosis.fitting import Fit, Fitter, intervals_95
 from exo_opt.diagnosis.plant import Plant, canonical
 
 
@@ -124,7 +124,8 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_nfev: int = 60) -> Fit:
     of its own standard errors from the full-rate one, and full-rate χ² differences between
     competitors are what decide): bounded least squares (scipy ``trf``, finite differences)
     of r(θ) = ((y_c − ŷ_c(θ))/σ_c, (θ − off)/σ_prior) over all samples, started at the
-    fit; the better of the two by full-rate χ² is returned."""
+    fit; the better of the two by full-rate χ² is returned, with its standard errors and
+    95 % intervals evaluated at the polished θ."""
     from scipy.optimize import least_squares
 
     from exo_opt.diagnosis.fitting import with_values
@@ -157,7 +158,9 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_nfev: int = 60) -> Fit:
     new = fitter.evaluate(fit.names, dict(zip(keys, sol.x)))
     if new.chi2 >= fit.chi2:
         return fit
-    new.se, new.intervals = fit.se, fit.intervals
+    # the reported θ is the polished one: its errors and 95 % intervals are taken there
+    new.se = fitter.standard_errors(new)
+    new.intervals = intervals_95(new.theta, new.se)
     new.success, new.iterations, new.time_s = fit.success, fit.iterations, fit.time_s
     return new
 

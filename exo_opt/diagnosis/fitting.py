@@ -142,6 +142,11 @@ def _probe(theta: np.ndarray, names: list[str], candidate: str) -> np.ndarray:
     return th
 
 
+def intervals_95(theta: dict[str, float], se: dict[str, float]) -> dict[str, tuple[float, float]]:
+    """95 % intervals θ ± 1.96·se of the components with a standard error [SI]."""
+    return {k: (theta[k] - 1.96 * v, theta[k] + 1.96 * v) for k, v in se.items()}
+
+
 @dataclass
 class Fit:
     """One fitted effect set, evaluated exactly at the full rate.
@@ -391,7 +396,7 @@ class Fitter:
         f = self.evaluate(names, theta)
         if rows is None:
             f.se = self.standard_errors(f)
-            f.intervals = {k: (theta[k] - 1.96 * v, theta[k] + 1.96 * v) for k, v in f.se.items()}
+            f.intervals = intervals_95(theta, f.se)
         f.success, f.iterations, f.time_s = sol.success, sol.iterations, sol.time_s
         return f
 
