@@ -92,7 +92,7 @@ def spread(n: int, log=print, covariance: str = "sandwich") -> dict:
     from exo_opt import effects as fx
 
     out = {}
-    for name in ("actuator_inertia", "time_delay", "joint_coulomb_friction", "viscous_friction"):
+    for name in ("actuator_inertia", "time_delay", "joint_coulomb_friction", "viscous_friction", "torque_offset"):
         p, val = REFERENCE[name]
         est, se = [], []
         for s in range(n):

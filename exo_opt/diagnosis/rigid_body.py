@@ -136,6 +136,7 @@ class JointPlant(Plant):
 
     stages = ("timing", "joint_torque")
     noisy_inputs: list = field(default_factory=list)
+    correlation_periods = 1.0  # Bartlett window of the fits' sandwich errors, in cut-off periods
 
     def __post_init__(self):
         self.name = f"rigid_body:{self.joint}"
@@ -237,4 +238,4 @@ class JointPlant(Plant):
         if not fc or len(rec) < 2:
             return None
         dt = float(np.median(np.diff(rec.t)))
-        return int(np.ceil(1.0 / (float(fc) * dt)))
+        return int(np.ceil(self.correlation_periods / (float(fc) * dt)))
