@@ -83,8 +83,8 @@ HIDDEN_PAIRS = {"shoulder_pitch": [fx.create("viscous_friction", coefficient=0.0
 
 
 # offset-inertia: the shoulder offset comes out 2.3 % (2.4 sandwich s.e.) above the truth on
-# this seed; torque-offset intervals are too narrow on this plant (12 recordings: RMS of
-# (estimate − truth)/s.e. 1.7: examples/rigid_body_study.py spread 12), so the check allows 1.5 × them
+# this seed; torque-offset intervals are too narrow on this plant (24 recordings: RMS of
+# (estimate − truth)/s.e. 1.59, examples/rigid_body_study.py spread 24), so the check allows 1.5 × them
 @pytest.mark.parametrize("hidden,seed,widen", [(HIDDEN_SINGLE, 1, 1.0), (HIDDEN_SINGLE_2, 2, 1.5),
                                                (HIDDEN_PAIRS, 3, 2.0)], ids=["friction", "offset-inertia", "pairs"])
 def test_hidden_joint_effects_are_named_with_their_joint(hidden, seed, widen):

@@ -20,9 +20,13 @@ Gauss–Newton Hessian). Every fit is then evaluated with the plant's *exact* si
 the full sample rate: residuals e_c = y_c − ŷ_c, weighted RSS χ² = Σ (e_c/σ_c)², effective
 sample count (AR(1), :func:`exo_opt.signals.residuals.effective_samples`) and BIC with it.
 
-**Standard errors** come from the engine's identifiability analysis at the solution
-(Gauss–Newton covariance with the prior, scaled by the residual variance), inflated by
-√(N_fit/N_eff,fit) for autocorrelated residuals.
+**Standard errors** (``FitSettings.covariance``): by default the heteroskedasticity- and
+autocorrelation-consistent sandwich B⁻¹ Ω̂ B⁻¹ — bread B = JᵀJ + P⁻¹ (Gauss–Newton Hessian
+of the MAP objective with the priors' information), meat Ω̂ the Newey–West (Bartlett) long-run
+covariance of the full-rate score contributions s_t = J_tᵀ r_t
+(:meth:`Fitter.sandwich_standard_errors`); or ("ar1") the engine's identifiability analysis
+(Gauss–Newton covariance with the prior, scaled by the residual variance) inflated by one
+factor √(N/N_eff) for autocorrelated residuals (:meth:`Fitter.scaled_standard_errors`).
 
 **Score (Lagrange-multiplier) statistic** of a candidate c at a fitted model E: with r the
 weighted exact residuals of E on the fitting rows and J the weighted Jacobian of the smooth
