@@ -14,9 +14,15 @@ two loops, joints exo_mcp and exo_pip, the problem file problems/finger_exo_diag
 torque noise), with magnitudes scaled to its 1e-5..1e-4 kg·m² inertias.
 
 ``python examples/rigid_body_study.py spread N`` hides each single effect at its reference
-magnitude on the first joint in N recordings (noise seeds 500…) and prints, per effect, the
-mean bias of the estimate and its spread against the mean reported standard error (a ratio
-above 1: the intervals are too narrow).
+magnitude on the first joint in N recordings (noise and excitation seeds 500…) and prints, per
+effect, the mean bias of the estimate, its spread against the mean reported standard error (a
+ratio above 1: the intervals are too narrow), the RMS of (estimate − truth)/s.e. and the count
+of truths inside the 95 % intervals.
+
+``--set KEY=VALUE`` (repeatable, before the other arguments) sets a ``[settings]`` key of the
+diagnosis problem for every recording, e.g. ``--set covariance=ar1`` (the AR(1)-scaled
+Gauss–Newton errors the doctor reported before the sandwich ones) or
+``--set filter_torque=true``.
 """
 
 from __future__ import annotations
@@ -44,6 +50,9 @@ JOINTS = MODELS[MODEL]["joints"]
 REFERENCE = MODELS[MODEL]["reference"]
 
 
+SETTINGS: dict = {}
+
+
 def use_model(name: str) -> None:
     """Select the study's model (``arm`` or ``finger_exo``)."""
     global MODEL, JOINTS, REFERENCE
@@ -59,14 +68,22 @@ def diagnose(hidden: dict, seed: int):
         sys.path.insert(0, str(ROOT / "examples"))
         from finger_exo_doctor import simulate
 
+        from exo_opt.config import read_toml
+        from exo_opt.diagnosis.rigid_body_problem import load
+
         problem, rec = simulate(hidden, seed)
+        if SETTINGS:
+            path = ROOT / "problems" / "finger_exo_diagnosis.toml"
+            table = read_toml(path)
+            table["settings"] = {**table.get("settings", {}), **SETTINGS}
+            problem = load(path, table)
         return problem.diagnose(rec, problem.model([]), seed=0)
     from exo_opt.diagnosis.rigid_body_problem import load
     from exo_opt.diagnosis.rigid_body_sim import problem_table, simulate_recording
 
     urdf = str(ROOT / "urdf" / "arm_3dof.urdf")
     rec = simulate_recording(urdf, JOINTS, hidden, seed=seed)
-    pr = load(Path("simulated.toml"), problem_table(urdf, JOINTS))
+    pr = load(Path("simulated.toml"), problem_table(urdf, JOINTS, **SETTINGS))
     return pr.diagnose(rec, pr.model([]))
 
 
@@ -130,11 +147,14 @@ def study(n_clean: int, n_effect: int, seed0: int = 1000, log=None) -> dict:
 
 
 def spread(n: int, log=print) -> dict:
-    """Per single effect: mean relative bias [%] and std(estimates) / mean(s.e.) over n recordings."""
+    """Per single effect over n recordings: mean relative bias [%], std(estimates) / mean(s.e.),
+    RMS of (estimate − truth)/s.e. (1 for honest errors; it weighs every recording alike, where
+    the spread ratio is led by the recordings with the widest errors) and how many truths lie
+    inside estimate ± 1.96 s.e."""
     from exo_opt import effects as fx
 
     out = {}
-    for name in ("actuator_inertia", "time_delay", "joint_coulomb_friction", "viscous_friction"):
+    for name in ("actuator_inertia", "time_delay", "joint_coulomb_friction", "viscous_friction", "torque_offset"):
         p, val = REFERENCE[name]
         est, se = [], []
         for s in range(n):
@@ -144,16 +164,23 @@ def spread(n: int, log=print) -> dict:
                 est.append(e[0]["parameters"][p])
                 se.append(e[0]["standard_errors"][p])
         est, se = np.array(est), np.array(se)
+        z = (est - val) / se
         out[name] = {"named": len(est), "bias_percent": float(100 * (est.mean() - val) / val),
-                     "spread_over_se": float(est.std(ddof=1) / se.mean())}
+                     "spread_over_se": float(est.std(ddof=1) / se.mean()), "rms_z": float(np.sqrt(np.mean(z ** 2))),
+                     "inside_95": int(np.sum(np.abs(z) <= 1.96))}
         log(f"{name}: named {len(est)}/{n}, mean bias {out[name]['bias_percent']:+.2f} %, "
-            f"spread / reported s.e. {out[name]['spread_over_se']:.2f}")
+            f"spread / reported s.e. {out[name]['spread_over_se']:.2f}, RMS (estimate − truth)/s.e. "
+            f"{out[name]['rms_z']:.2f}, {out[name]['inside_95']}/{len(est)} inside the 95 % interval")
     return out
 
 
 if __name__ == "__main__":
-    if len(sys.argv) > 2 and sys.argv[1] == "--model":
-        use_model(sys.argv[2])
+    while len(sys.argv) > 2 and sys.argv[1] in ("--model", "--set"):
+        if sys.argv[1] == "--model":
+            use_model(sys.argv[2])
+        else:
+            key, _, value = sys.argv[2].partition("=")
+            SETTINGS[key] = {"true": True, "false": False}.get(value.lower(), value)
         del sys.argv[1:3]
     if len(sys.argv) > 1 and sys.argv[1] == "spread":
         spread(int(sys.argv[2]) if len(sys.argv) > 2 else 8)

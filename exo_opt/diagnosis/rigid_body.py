@@ -170,6 +170,7 @@ class JointPlant(Plant):
 
     stages = ("timing", "joint_torque")
     noisy_inputs: list = field(default_factory=list)
+    correlation_periods = 1.0  # Bartlett window of the fits' sandwich errors, in cut-off periods
 
     def __post_init__(self):
         self.name = f"rigid_body:{self.joint}"
@@ -290,3 +291,17 @@ class JointPlant(Plant):
 
     def effect_channels(self, effect):
         return [self.torque]
+
+    def correlation_samples(self, rec):
+        """⌈1/(f_c Δt)⌉ samples, one period of the conditioning cut-off f_c [Hz] (from the
+        recording's ``conditioning`` facts; None without them). Velocities and accelerations
+        are low-pass filtered at f_c, so their errors — and the torque residual they leave —
+        are band-limited to f_c: the residual's autocorrelation swings through a positive
+        and a negative lobe within about one period 1/f_c, and a Bartlett window of that
+        length sums both (a shorter one keeps only the positive lobe and over-counts, a much
+        longer one adds the slow, fitted-away structure and under-counts)."""
+        fc = (rec.meta or {}).get("conditioning", {}).get("cutoff_hz")
+        if not fc or len(rec) < 2:
+            return None
+        dt = float(np.median(np.diff(rec.t)))
+        return int(np.ceil(self.correlation_periods / (float(fc) * dt)))
