@@ -22,7 +22,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-EXCITATION = dict(amplitude=0.3, centre=(0.15, 0.35), f_min=0.3, f_max=2.0, kp=0.05, kd=1e-3)
+# the reference stays within 2 × amplitude of the centre: exo_mcp in [-0.45, 0.55] rad, exo_pip in
+# [-0.15, 0.85] rad, inside the loops' reach (exo_mcp < 0.69 rad, less when exo_pip < 0)
+EXCITATION = dict(amplitude=0.25, centre=(0.05, 0.35), f_min=0.3, f_max=2.0, kp=0.05, kd=1e-3)
 NOISE = dict(duration=8.0, torque_noise=2e-4, position_noise=2e-5, velocity_noise=1e-3)
 
 
