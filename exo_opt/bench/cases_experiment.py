@@ -12,7 +12,8 @@ accumulated information), measured in the same run.
   Target: ≤ 60 s. Info: predicted elbow l0 95 % half-widths.
 * ``experiment_cable_arm_trajectory_60s_robust8`` — the same trajectory design, pseudo-Bayesian:
   the D criterion averaged over 8 prior draws of the geometry (fixed seed); same baseline.
-  Target: ≤ 60 s. Info: mean criterion over the draws, start → designed.
+  Target: ≤ 60 s (quick mode: 2 draws, ``…_robust2``, not judged). Info: mean criterion over
+  the draws, start → designed.
 Each timed call is a whole design (the calibration problem is loaded once).
 """
 
@@ -125,7 +126,11 @@ def cases(quick: bool) -> list[BenchCase]:
                              "greedy D-optimal selection of 300 recorded samples (FIGAROH-style)",
                              _cable_arm(data), repeats=1, goal=Goal(max_s=60.0),
                              warmup=not quick))   # quick: each design runs once (facts from the timed calls)
-        out.append(BenchCase("experiment_cable_arm_trajectory_60s_robust8",
+        draws = 2 if quick else 8   # quick: the same design on fewer prior draws, not judged
+        out.append(BenchCase(f"experiment_cable_arm_trajectory_60s_robust{draws}",
                              "greedy D-optimal selection of 300 recorded samples (FIGAROH-style)",
-                             _cable_arm(data, robust=8), repeats=1, goal=Goal(max_s=60.0), warmup=False))
+                             _cable_arm(data, robust=draws), repeats=1,
+                             target="≤ 60 s with 8 prior draws" + (f" — not judged in quick mode ({draws} draws)"
+                                                                   if quick else ""),
+                             goal=None if quick else Goal(max_s=60.0), warmup=False))
     return out
