@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_opt import System, effects as fx
-from exo_opt.diagnosis import DiagnosisSettings, FitSettings, SEAPlant, Workflow, diagnose
+from exo_opt import effects as fx
+from exo_opt.diagnosis import DiagnosisSettings, FitSettings, Workflow, diagnose
 from exo_opt.diagnosis.cases import bench_excitation, hidden_case
 from exo_opt.diagnosis.fitting import Fitter
 from exo_opt.diagnosis.report import summary, to_json
@@ -23,7 +23,7 @@ from exo_opt.signals.excitation import Sampled
 from exo_opt.diagnosis.plant import Recording
 from exo_opt.actuators.simulation import Simulator
 
-from conftest import URDF
+from sea_fixtures import plant, sim  # noqa: F401  (fixtures)
 
 SETTINGS = DiagnosisSettings(fit=FitSettings(fit_samples=1000))
 EXC = bench_excitation(16.0)
@@ -33,16 +33,6 @@ RECOVERY = {"backlash.c_r": (0.08, 0.2 * DEG), "backlash.c_l": (0.08, 0.2 * DEG)
             "coulomb_friction.torque": (0.08, 5e-4), "time_delay.delay": (0.15, 1e-3),
             "sensor_offset.offset": (0.05, 0.05 * DEG), "series_compliance.fraction": (0.08, 0.005),
             "spring_nonlinearity.beta": (0.15, 0.05)}
-
-
-@pytest.fixture(scope="module")
-def plant():
-    return SEAPlant.from_system(System.from_urdf(URDF / "sea_testbed.urdf"))
-
-
-@pytest.fixture(scope="module")
-def sim(plant):
-    return Simulator(plant.model)
 
 
 def _case(sim, effects, seed=1, exc=EXC):

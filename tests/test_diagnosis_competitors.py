@@ -22,20 +22,11 @@ from exo_opt.signals.excitation import Chirp, GrowingSine, Sampled
 from exo_opt.actuators.simulation import NoiseSettings, Simulator
 
 from conftest import URDF
+from sea_fixtures import plant, sim  # noqa: F401  (fixtures)
 
 SETTINGS = DiagnosisSettings(fit=FitSettings(fit_samples=1000))
 DEG = np.pi / 180
 BENCH = ExperimentSpace(input_max=60 * DEG, rate_max=10.0, duration_max=16.0, sample_rate=500.0)
-
-
-@pytest.fixture(scope="module")
-def plant():
-    return SEAPlant.from_system(System.from_urdf(URDF / "sea_testbed.urdf"))
-
-
-@pytest.fixture(scope="module")
-def sim(plant):
-    return Simulator(plant.model)
 
 
 def _run(plant, rec, experiment=BENCH):

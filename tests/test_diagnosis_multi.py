@@ -8,23 +8,19 @@ import json
 import numpy as np
 import pytest
 
-from exo_opt import System, effects as fx
+from exo_opt import effects as fx
 from exo_opt.cli import main
-from exo_opt.diagnosis import DiagnosisSettings, FitSettings, SEAPlant, Workflow
+from exo_opt.diagnosis import DiagnosisSettings, FitSettings, Workflow
 from exo_opt.diagnosis.multi import ExperimentsPlant, combine
 from exo_opt.diagnosis.plant import Recording
 from exo_opt.errors import DataError
 from exo_opt.signals.excitation import Sampled
 from exo_opt.actuators.simulation import NoiseSettings, Simulator
 
-from conftest import PROBLEMS, URDF
+from conftest import PROBLEMS
+from sea_fixtures import plant  # noqa: F401  (fixture)
 
 SETTINGS = DiagnosisSettings(fit=FitSettings(fit_samples=1000))
-
-
-@pytest.fixture(scope="module")
-def plant():
-    return SEAPlant.from_system(System.from_urdf(URDF / "sea_testbed.urdf"))
 
 
 def _triangle(t, A, v):

@@ -11,30 +11,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exo_opt import System, effects as fx
-from exo_opt.diagnosis import DiagnosisSettings, FitSettings, SEAPlant, Workflow
+from exo_opt import effects as fx
+from exo_opt.diagnosis import DiagnosisSettings, FitSettings, Workflow
 from exo_opt.diagnosis.cases import bench_excitation, hidden_case
 from exo_opt.diagnosis.experiment import Candidate, ExperimentSpace, Refits, recording_of, screen_duration
 from exo_opt.diagnosis.fitting import Fitter
 from exo_opt.diagnosis.plant import Recording
 from exo_opt.diagnosis.search import noise_floor
 from exo_opt.errors import DataError
-from exo_opt.actuators.simulation import Simulator
 
-from conftest import URDF
+from sea_fixtures import plant, sim  # noqa: F401  (fixtures)
 
 SETTINGS = DiagnosisSettings(fit=FitSettings(fit_samples=1000))
 DEG = np.pi / 180
-
-
-@pytest.fixture(scope="module")
-def plant():
-    return SEAPlant.from_system(System.from_urdf(URDF / "sea_testbed.urdf"))
-
-
-@pytest.fixture(scope="module")
-def sim(plant):
-    return Simulator(plant.model)
 
 
 def test_large_compliance_with_a_stiffening_spring_is_named(plant, sim):
