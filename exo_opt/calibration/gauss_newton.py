@@ -16,7 +16,8 @@ the scaled unknowns x = (θ_f − θ_nominal)/scale the step solves
     (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr        (λ ≈ 0: Gauss–Newton; ×10 after a failed step),
 
 and the cost along δ, nearly a parabola, is sampled at δ and at the parabola's minimizer
-(cost-only evaluations, no Jacobian); bounds are kept by projection. It stops when the
+(cost-only evaluations, no Jacobian); bounds are kept by projection, with the bounds the
+solution rests on held fixed in the step (:func:`bounded_gauss_newton`). It stops when the
 Gauss–Newton model predicts a relative decrease below ``ftol``, the step is below ``xtol``
 (relative), the cost decrease below ``ftol`` (relative) or the gradient below ``gtol``.
 """
@@ -136,36 +137,42 @@ class LMResult:
     residual_evaluations: int = 0
 
 
-def levenberg_marquardt(fns: LeastSquaresFunctions, theta_start: np.ndarray | None = None,
-                        xtol: float = 1e-10, ftol: float = 1e-10, gtol: float = 1e-10,
-                        max_iter: int = 100) -> LMResult:
-    """Minimize ½‖r‖² from ``theta_start`` (free parameters, default nominal); module docstring."""
-    p = fns.params
-    nom, sc = p.nominal[p.free], p.scale
-    lo, hi = (p.lower[p.free] - nom) / sc, (p.upper[p.free] - nom) / sc
-    t0 = time.perf_counter()
-    x = np.zeros(p.n_free) if theta_start is None else (np.asarray(theta_start, float) - nom) / sc
-    x = np.clip(x, lo, hi)
-    S = np.outer(sc, sc)
+def bounded_gauss_newton(terms, cost_at, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                         xtol: float = 1e-10, ftol: float = 1e-10, gtol: float = 1e-10,
+                         max_iter: int = 100) -> tuple[np.ndarray, float, int, bool, str, int]:
+    """Levenberg–Marquardt on ½‖r(x)‖² with box bounds lo ≤ x ≤ hi (scaled unknowns x).
 
-    def terms(xv):  # cost, gradient and Gauss-Newton matrix in the scaled unknowns
-        c, g, H = fns.gauss_newton(nom + sc * xv)
-        return c, sc * g, S * H
+    ``terms(x)`` → (½‖r‖², g = Jᵀr, A = JᵀJ); ``cost_at(x)`` → ½‖r‖² alone. Each iteration
+    fixes the *active* bounds — x_i at a bound with the gradient pushing outwards
+    (x_i ≤ lo_i and g_i > 0, or x_i ≥ hi_i and g_i < 0) — solves
 
-    def cost_at(xv):
-        return fns.cost(nom + sc * xv)
+        (A_FF + λ diag(A_FF)) δ_F = −g_F        on the free unknowns F (δ = 0 on the active ones)
 
+    and projects x + δ onto the box (the projected Newton method: a plain clip of the full
+    step would let a bound the optimum rests on bend the step of every other unknown). The
+    cost along δ, nearly a parabola, is sampled at δ and at the parabola's minimizer. It stops
+    when the projected gradient g_F is below ``gtol``·max(1, cost), the model predicts a
+    relative decrease below ``ftol``, the step is below ``xtol`` (relative) or the cost
+    decrease below ``ftol`` (relative). Returns (x, cost, iterations, converged, reason,
+    cost-only evaluations)."""
+    x = np.clip(np.asarray(x0, float), lo, hi)
     cost, g, A = terms(x)
     lam, it, n_res, reason, converged = 1e-6, 1, 0, "iteration limit", False
     while it < max_iter:
-        if np.max(np.abs(g)) <= gtol * max(1.0, cost):
+        free = ~(((x <= lo) & (g > 0)) | ((x >= hi) & (g < 0)))
+        if not free.any() or np.max(np.abs(g[free])) <= gtol * max(1.0, cost):
             reason, converged = "gradient", True
             break
-        d = np.maximum(np.diag(A), 1e-12)
+        Af = A[np.ix_(free, free)]
+        d = np.maximum(np.diag(Af), 1e-12)
+        step = np.zeros_like(x)
         try:
-            step = -np.linalg.solve(A + lam * np.diag(d), g)
+            step[free] = -np.linalg.solve(Af + lam * np.diag(d), g[free])
         except np.linalg.LinAlgError:
             lam *= 10
+            if lam > 1e8:
+                reason = "singular"
+                break
             continue
         step = np.clip(x + step, lo, hi) - x
         gs = float(g @ step)
@@ -207,6 +214,27 @@ def levenberg_marquardt(fns: LeastSquaresFunctions, theta_start: np.ndarray | No
             if lam > 1e8:
                 reason = "no decrease"
                 break
+    return x, float(cost), it, converged, reason, n_res
+
+
+def levenberg_marquardt(fns: LeastSquaresFunctions, theta_start: np.ndarray | None = None,
+                        xtol: float = 1e-10, ftol: float = 1e-10, gtol: float = 1e-10,
+                        max_iter: int = 100) -> LMResult:
+    """Minimize ½‖r‖² from ``theta_start`` (free parameters, default nominal); module docstring
+    and :func:`bounded_gauss_newton`."""
+    p = fns.params
+    nom, sc = p.nominal[p.free], p.scale
+    lo, hi = (p.lower[p.free] - nom) / sc, (p.upper[p.free] - nom) / sc
+    t0 = time.perf_counter()
+    x = np.zeros(p.n_free) if theta_start is None else (np.asarray(theta_start, float) - nom) / sc
+    S = np.outer(sc, sc)
+
+    def terms(xv):  # cost, gradient and Gauss-Newton matrix in the scaled unknowns
+        c, g, H = fns.gauss_newton(nom + sc * xv)
+        return c, sc * g, S * H
+
+    x, cost, it, converged, reason, n_res = bounded_gauss_newton(
+        terms, lambda xv: fns.cost(nom + sc * xv), x, lo, hi, xtol, ftol, gtol, max_iter)
     return LMResult(nom + sc * x, cost, it, converged, time.perf_counter() - t0, reason, n_res)
 
 
@@ -228,4 +256,5 @@ def scipy_exact_jacobian(fns: LeastSquaresFunctions, method: str = "trf", theta_
             "time_s": time.perf_counter() - t0}
 
 
-__all__ = ["LeastSquaresFunctions", "residual_functions", "LMResult", "levenberg_marquardt", "scipy_exact_jacobian"]
+__all__ = ["LeastSquaresFunctions", "residual_functions", "LMResult", "bounded_gauss_newton", "levenberg_marquardt",
+           "scipy_exact_jacobian"]

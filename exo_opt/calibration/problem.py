@@ -37,6 +37,7 @@ from exo_opt.calibration.models import MeasurementModel
 from exo_opt.calibration.parameters import ParameterBlock, ParameterSet
 
 USES = ("fit", "validate")
+METHODS = ("ipopt", "lm")
 
 
 @dataclass
@@ -86,7 +87,12 @@ class SolverSettings:
     exact Hessian through compiled per-sample C (:mod:`.compiled_nlp`; same numbers, faster);
     separable: with ``compile``, eliminate the parameters the residual is affine in (offsets,
     initial cable lengths) by variable projection, solving IPOPT over the others only (same
-    minimizer; see :func:`.compiled_nlp.build`).
+    minimizer; see :func:`.compiled_nlp.build`);
+    method: "ipopt", or "lm" — for problems without constraints or latent variables, a
+    bounded Levenberg–Marquardt (:func:`.gauss_newton.bounded_gauss_newton`) on one CasADi
+    function of the weighted residual and its exact Jacobian (no NLP object to set up, which
+    for a long series costs more than the solves; same MAP objective, same bounds; ``tol``
+    is then its relative cost and step tolerance, ``max_iter`` its iteration limit).
     """
 
     tol: float = 1e-10
@@ -97,10 +103,13 @@ class SolverSettings:
     extra: dict = field(default_factory=dict)
     compile: bool = True
     separable: bool = True
+    method: str = "ipopt"
 
     def __post_init__(self):
         if self.hessian not in ("exact", "gauss-newton"):
             raise ProblemError(f"hessian '{self.hessian}' unknown; valid: exact, gauss-newton")
+        if self.method not in METHODS:
+            raise ProblemError(f"solver method '{self.method}' unknown; valid: {', '.join(METHODS)}")
         if self.max_iter < 1:
             raise ProblemError(f"max_iter must be >= 1, got {self.max_iter}")
 
@@ -277,6 +286,32 @@ class CalibrationProblem:
         xz = ca.vertcat(x, ca.vec(Z))
         par = ca.vertcat(ca.vec(U), ca.vec(A), ca.vec(Y), ca.vec(W), mu)
         g = ca.vec(G) if G.numel() else S.zeros(0, 1)
+        lbx = np.concatenate([(p.lower[p.free] - p.nominal[p.free]) / p.scale, np.full(Z.numel(), -np.inf)])
+        ubx = np.concatenate([(p.upper[p.free] - p.nominal[p.free]) / p.scale, np.full(Z.numel(), np.inf)])
+
+        def jac():  # built on first use (identifiability): a Jacobian of a long series costs set-up time
+            return ca.Function("calib_jac", [x, ca.vec(Z), par],
+                               [ca.jacobian(r_data, x),
+                                ca.jacobian(r_data, ca.vec(Z)) if Z.numel() else S.zeros(r_data.shape[0], 0),
+                                ca.jacobian(g, x) if g.numel() else S.zeros(0, p.n_free),
+                                ca.jacobian(g, ca.vec(Z)) if (g.numel() and Z.numel()) else S.zeros(g.numel(), Z.numel()),
+                                r_data])
+        self.compiled = False
+        self.eliminated: list[str] = []
+        if self.settings.method == "lm":
+            if g.numel() or Z.numel():
+                raise ProblemError(f"{self.name}: solver method 'lm' needs a problem without constraints or latent "
+                                   "variables; valid for this one: ipopt")
+            J = ca.jacobian(r_data, x)
+            lm = {"r": ca.Function("calib_lm_r", [x, par], [r_data]),
+                  "rj": ca.Function("calib_lm_rj", [x, par], [r_data, J]),
+                  "prior": pw}
+            self._nlp = {"solver": None, "lm": lm, "lbx": lbx, "ubx": ubx, "ng": 0, "N": N, "rows": rows, "nz": 0,
+                         "projected": None,
+                         "jac": ca.Function("calib_jac", [x, ca.vec(Z), par],
+                                            [J, S.zeros(r_data.shape[0], 0), S.zeros(0, p.n_free), S.zeros(0, 0),
+                                             r_data])}
+            return
         opts = {"ipopt.print_level": self.settings.print_level, "print_time": False,
                 "ipopt.tol": self.settings.tol, "ipopt.max_iter": self.settings.max_iter,
                 "ipopt.sb": "yes", "ipopt.acceptable_tol": max(self.settings.tol * 100, 1e-9),
@@ -293,8 +328,6 @@ class CalibrationProblem:
         opts.update(self.settings.extra)
         solver_name = f"calib_{self.name}".replace(" ", "_").replace("-", "_")
         solver = projected = None
-        self.compiled = False
-        self.eliminated: list[str] = []
         if (self.settings.compile and self.settings.hessian == "exact" and g.numel() == 0
                 and m.pointwise and compiled_nlp.eligible(m)):
             theta_of = lambda xs: base + ca.DM(sel) @ (ca.DM(p.scale) * xs)  # noqa: E731
@@ -327,15 +360,6 @@ class CalibrationProblem:
                               RuntimeWarning)
         if solver is None:
             solver = ca.nlpsol(solver_name, "ipopt", {"x": xz, "p": par, "f": f, "g": g}, opts)
-        lbx = np.concatenate([(p.lower[p.free] - p.nominal[p.free]) / p.scale, np.full(Z.numel(), -np.inf)])
-        ubx = np.concatenate([(p.upper[p.free] - p.nominal[p.free]) / p.scale, np.full(Z.numel(), np.inf)])
-        def jac():  # built on first use (identifiability): a Jacobian of a long series costs set-up time
-            return ca.Function("calib_jac", [x, ca.vec(Z), par],
-                               [ca.jacobian(r_data, x),
-                                ca.jacobian(r_data, ca.vec(Z)) if Z.numel() else S.zeros(r_data.shape[0], 0),
-                                ca.jacobian(g, x) if g.numel() else S.zeros(0, p.n_free),
-                                ca.jacobian(g, ca.vec(Z)) if (g.numel() and Z.numel()) else S.zeros(g.numel(), Z.numel()),
-                                r_data])
         self._nlp = {"solver": solver, "lbx": lbx, "ubx": ubx, "ng": g.numel(), "N": N, "jac_builder": jac,
                      "rows": rows, "nz": Z.numel(), "projected": projected}
 
@@ -435,7 +459,10 @@ class CalibrationProblem:
                               W.ravel(order="F"), mu])
         x0 = np.concatenate([(th0 - p.nominal[p.free]) / p.scale, Z0.ravel(order="F")])
         t0 = time.perf_counter()
-        sol, st, xs, projected = self._ipopt(x0, par)
+        if "lm" in nlp:
+            sol, st, xs, projected = self._lm(x0, par, mu)
+        else:
+            sol, st, xs, projected = self._ipopt(x0, par)
         elapsed = time.perf_counter() - t0
         theta = p.full(p.nominal[p.free] + p.scale * xs[: p.n_free])
         Z = xs[p.n_free:].reshape((m.n_latent, -1), order="F") if nlp["nz"] else None
@@ -446,6 +473,34 @@ class CalibrationProblem:
         if identifiability:
             out.identifiability = self.identifiability(xs, par, theta)
         return out
+
+    def _lm(self, x0: np.ndarray, par: np.ndarray, mu: np.ndarray):
+        """Solve by the bounded Levenberg–Marquardt of :mod:`.gauss_newton` (``method = "lm"``):
+        r = (r_data(x), pw ∘ (x − μ)) in the scaled unknowns, the data part and its exact
+        Jacobian from one CasADi function, the prior rows added here. Returns what
+        :meth:`_ipopt` returns (a solution dict, stats, x, projected = False)."""
+        from exo_opt.calibration.gauss_newton import bounded_gauss_newton
+
+        lm, nlp = self._nlp["lm"], self._nlp
+        pw = lm["prior"]
+        P2 = pw ** 2
+
+        def terms(xv):
+            r, J = lm["rj"](xv, par)
+            r, J = np.asarray(r, float).ravel(), np.asarray(J, float)
+            rp = pw * (xv - mu)
+            return (0.5 * float(r @ r) + 0.5 * float(rp @ rp), J.T @ r + pw * rp, J.T @ J + np.diag(P2))
+
+        def cost_at(xv):
+            r = np.asarray(lm["r"](xv, par), float).ravel()
+            rp = pw * (xv - mu)
+            return 0.5 * float(r @ r) + 0.5 * float(rp @ rp)
+
+        tol = self.settings.tol
+        xs, cost, it, converged, reason, _ = bounded_gauss_newton(
+            terms, cost_at, x0, nlp["lbx"], nlp["ubx"], xtol=tol, ftol=tol, gtol=tol, max_iter=self.settings.max_iter)
+        ok = converged and bool(np.all(np.isfinite(xs)))
+        return ({"f": cost}, {"success": ok, "return_status": reason, "iter_count": it}, xs, False)
 
     def _ipopt(self, x0: np.ndarray, par: np.ndarray):
         """Run IPOPT: the variable-projection solver when the model has parameters it can
@@ -468,6 +523,26 @@ class CalibrationProblem:
             nlp["solver"] = nlp["solver"]()
         sol = nlp["solver"](x0=x0, p=par, lbx=nlp["lbx"], ubx=nlp["ubx"], lbg=0, ubg=0)
         return sol, nlp["solver"].stats(), np.array(sol["x"]).ravel(), False
+
+    def weighted_jacobian(self, theta_free: np.ndarray) -> np.ndarray:
+        """∂(w ∘ ŷ_c)/∂θ_f on every row of the fit data at the free parameters θ_f [SI], with
+        w = 1/σ_eff the channels' fit weights: an array (fit channels, rows, free parameters).
+        The same CasADi Jacobian the ``lm`` solve and the identifiability report evaluate (no
+        second symbolic derivative). Models with latent variables: :meth:`identifiability`."""
+        self.setup()
+        p, nlp = self.params, self._nlp
+        if nlp["nz"]:
+            raise ProblemError(f"{self.name}: the weighted Jacobian of a model with latent variables needs the "
+                               "closure's sensitivities; use the identifiability report")
+        th = p.clip(np.asarray(theta_free, dtype=float))
+        U_all, Y_all, W, A, _ = self._prepare(np.arange(self.data.n), p.full(th))
+        par = np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
+                              W.ravel(order="F"), np.zeros(p.n_free)])
+        if "jac" not in nlp:
+            nlp["jac"] = nlp.pop("jac_builder")()
+        Jx = np.asarray(nlp["jac"]((th - p.nominal[p.free]) / p.scale, np.zeros((0, 1)), par)[0], dtype=float)
+        ny = len(self.fit_channels)
+        return (Jx.reshape(-1, ny, p.n_free) / p.scale).transpose(1, 0, 2)
 
     def identifiability(self, xs: np.ndarray, par: np.ndarray, theta: np.ndarray) -> Identifiability:
         """Report from the reduced weighted Jacobian at the solution (see :mod:`.identifiability`)."""

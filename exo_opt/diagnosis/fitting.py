@@ -193,6 +193,10 @@ class Fit:
 
 
 COVARIANCES = ("sandwich", "ar1")
+SOLVERS = ("lm", "ipopt")
+LM_TOL = 1e-10
+"""Relative cost / step / gradient tolerance of the ``lm`` fits (the MAP optimum to ≈ 1e-6 of
+its parameters, as IPOPT's ``tol = 1e-7`` reaches it)."""
 
 
 @dataclass
@@ -204,7 +208,12 @@ class FitSettings:
     offset that enters squared, where the nominal start is a saddle); covariance: standard
     errors of a fit, "sandwich" (autocorrelation-consistent, :meth:`Fitter.sandwich_standard_errors`)
     or "ar1" (Gauss–Newton inflated by one AR(1) factor, :meth:`Fitter.scaled_standard_errors`);
-    bandwidth: Bartlett bandwidth of the sandwich [samples] (None: :meth:`Fitter.bandwidth`)."""
+    bandwidth: Bartlett bandwidth of the sandwich [samples] (None: :meth:`Fitter.bandwidth`);
+    solver: "lm" (bounded Levenberg–Marquardt on one CasADi function of the residual and its
+    exact Jacobian, :class:`~exo_opt.calibration.SolverSettings` ``method``; nothing to set up
+    beyond that function; it stops at a relative cost or step change of :data:`LM_TOL`) or
+    "ipopt" (the NLP, with ``tol``; set-up ≈ 1 s for a 2000-row series with a delay);
+    max_iter applies to either."""
 
     fit_samples: int = 1000
     tol: float = 1e-7
@@ -213,8 +222,11 @@ class FitSettings:
     nominal_starts: int = 4
     covariance: str = "sandwich"
     bandwidth: int | None = None
+    solver: str = "lm"
 
     def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise UnknownName("fit solver", str(self.solver), SOLVERS, where="fit settings")
         if self.covariance not in COVARIANCES:
             raise UnknownName("covariance", str(self.covariance), COVARIANCES, where="fit settings")
         if self.bandwidth is not None and (isinstance(self.bandwidth, bool) or not isinstance(self.bandwidth, int)
@@ -346,8 +358,9 @@ class Fitter:
             blocks = [ParameterBlock(d.name, components=[d.name]) for d in model.parameter_defaults()]
             channels = [Channel(c, sigma=self.sigma[c]) for c in self.plant.channels]
             pr = CalibrationProblem(model, blocks, channels, self.copy(key).data, name="diagnosis",
-                                    settings=SolverSettings(tol=self.settings.tol, max_iter=self.settings.max_iter,
-                                                            hessian=self.settings.hessian,
+                                    settings=SolverSettings(tol=self.settings.tol if self.settings.solver == "ipopt" else LM_TOL,
+                                                            max_iter=self.settings.max_iter,
+                                                            hessian=self.settings.hessian, method=self.settings.solver,
                                                             extra={"ipopt.mu_strategy": "adaptive"}))
             pr.setup()
             self._problems[key] = self._setups[key] = pr
@@ -406,7 +419,16 @@ class Fitter:
         return f
 
     def _weighted_jacobian(self, names, theta: np.ndarray) -> np.ndarray:
-        """Jacobian of the weighted fitting residuals w(ŷ − y)/σ (channel-major rows)."""
+        """Jacobian of the weighted fitting residuals w(ŷ − y)/σ (channel-major rows): the
+        engine problem's own Jacobian with the ``lm`` solver (every component of θ is free
+        there), else the smooth chain's (:meth:`EffectModel.jacobian`)."""
+        if self.settings.solver == "lm":
+            pr = self.problem(names)
+            if pr.params.n_free == len(theta):
+                t0 = time.perf_counter()
+                J = pr.weighted_jacobian(np.asarray(theta, dtype=float))
+                self.setup_time += time.perf_counter() - t0
+                return J.reshape(-1, J.shape[2])
         t0 = time.perf_counter()
         J = self.model(names).jacobian(theta)
         self.setup_time += time.perf_counter() - t0
