@@ -307,10 +307,7 @@ class CalibrationProblem:
                   "rj": ca.Function("calib_lm_rj", [x, par], [r_data, J]),
                   "prior": pw}
             self._nlp = {"solver": None, "lm": lm, "lbx": lbx, "ubx": ubx, "ng": 0, "N": N, "rows": rows, "nz": 0,
-                         "projected": None,
-                         "jac": ca.Function("calib_jac", [x, ca.vec(Z), par],
-                                            [J, S.zeros(r_data.shape[0], 0), S.zeros(0, p.n_free), S.zeros(0, 0),
-                                             r_data])}
+                         "projected": None, "jac_builder": jac}
             return
         opts = {"ipopt.print_level": self.settings.print_level, "print_time": False,
                 "ipopt.tol": self.settings.tol, "ipopt.max_iter": self.settings.max_iter,
@@ -538,9 +535,13 @@ class CalibrationProblem:
         U_all, Y_all, W, A, _ = self._prepare(np.arange(self.data.n), p.full(th))
         par = np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
                               W.ravel(order="F"), np.zeros(p.n_free)])
-        if "jac" not in nlp:
-            nlp["jac"] = nlp.pop("jac_builder")()
-        Jx = np.asarray(nlp["jac"]((th - p.nominal[p.free]) / p.scale, np.zeros((0, 1)), par)[0], dtype=float)
+        xs = (th - p.nominal[p.free]) / p.scale
+        if "lm" in nlp:
+            Jx = np.asarray(nlp["lm"]["rj"](xs, par)[1], dtype=float)
+        else:
+            if "jac" not in nlp:
+                nlp["jac"] = nlp.pop("jac_builder")()
+            Jx = np.asarray(nlp["jac"](xs, np.zeros((0, 1)), par)[0], dtype=float)
         ny = len(self.fit_channels)
         return (Jx.reshape(-1, ny, p.n_free) / p.scale).transpose(1, 0, 2)
 

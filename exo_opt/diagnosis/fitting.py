@@ -275,6 +275,7 @@ class Fitter:
         self._models: dict[tuple, EffectModel] = {}
         self._problems: dict[tuple, CalibrationProblem] = {}
         self._setups: dict[tuple, CalibrationProblem] = {}  # set-up problems, shared by with_recording
+        self._score_cache: dict[tuple, np.ndarray] = {}       # nuisance Jacobians of the score test
         self.n_solves, self.solve_time, self.setup_time = 0, 0.0, 0.0
 
     def with_sigma(self, sigma: dict[str, float]) -> "Fitter":
@@ -285,6 +286,7 @@ class Fitter:
         other.sigma = dict(sigma)
         other._problems = {}
         other._setups = {}
+        other._score_cache = {}
         return other
 
     def with_recording(self, rec: Recording) -> "Fitter":
@@ -302,6 +304,7 @@ class Fitter:
         other.rec = rec
         other._copies = {}
         other._problems = {}
+        other._score_cache = {}
         other.n_solves, other.solve_time, other.setup_time = 0, 0.0, 0.0
         return other
 
@@ -558,13 +561,13 @@ class Fitter:
         """Score statistic of ``candidate``'s parameters at "off" given the fitted ``current``
         (module docstring); returns (LM, degrees of freedom)."""
         set_ = current.names + [candidate]
-        m = self.model(set_)
-        names = m.parameter_names()
-        th = np.array([current.theta.get(n, d.nominal) for n, d in zip(names, m.parameter_defaults())])
+        defaults = self.plant.parameter_defaults([fx.create(n) for n in canonical(set_)])
+        names = [d.name for d in defaults]
+        th = np.array([current.theta.get(d.name, d.nominal) for d in defaults])
         chans = self.plant.channels
         cp = self.copy(set_)
         r = np.concatenate([cp.weights * current.residuals[c][cp.rows] / self.sigma[c] for c in chans])
-        J = self._weighted_jacobian(set_, _probe(th, names, candidate))
+        J = self._score_jacobian(current, set_, names, _probe(th, names, candidate), candidate)
         cand = [k for k, n in enumerate(names) if n.split(".", 1)[0] == candidate]
         rest = [k for k in range(len(names)) if k not in cand]
         scale = np.sqrt(np.maximum(np.sum(J ** 2, axis=0), 1e-300))
@@ -585,6 +588,50 @@ class Fitter:
         n_eff = sum(rs.effective_samples(x, self.plant.residual_spacing / self.decimate) for x in ru)
         c = max(float(np.mean(ru ** 2)) * ru.size / max(n_eff, 1.0), 1.0)
         return max(float(r0 @ r0 - r1 @ r1), 0.0) / c, len(cand)
+
+    def _score_jacobian(self, current: Fit, set_: list[str], names: list[str], theta: np.ndarray,
+                        candidate: str) -> np.ndarray:
+        """Weighted Jacobian (channel-major rows of ``set_``'s fitting copy, columns ``names``)
+        of the score test at ``theta`` (the candidate at its probe).
+
+        When ``set_`` keeps the rows of ``current`` (every candidate but a first delay) and
+        the fits use the ``lm`` solver, nothing is built for it: the nuisance columns are the
+        fitted model's own Jacobian at θ̂ (the candidate's probe changes them by O(probe)), and
+        the candidate's columns are central differences of the plant's exact simulation,
+
+            ∂ŷ_c/∂θ_j ≈ w (ŷ_c(θ + h e_j) − ŷ_c(θ − h e_j)) / (2 h σ_c),   h = 10⁻³ |small − off|,
+
+        exact for the piecewise-linear memory and interpolation of the exact model between its
+        kinks (the probe sits past the smoothing corners, see :func:`_probe`). Otherwise the
+        smooth chain of ``set_`` is built and differentiated (:meth:`_weighted_jacobian`)."""
+        chans = self.plant.channels
+        cp, cur = self.copy(set_), self.copy(current.names)
+        if self.settings.solver != "lm" or not np.array_equal(cp.rows, cur.rows):
+            return self._weighted_jacobian(set_, theta)
+        J = np.zeros((len(chans) * cp.n, len(names)))
+        own = self.active(current.names)
+        if own:
+            key = (tuple(current.names), np.array([current.theta[k] for k in own]).tobytes())
+            if key not in self._score_cache:
+                if len(self._score_cache) > 4:
+                    self._score_cache.clear()
+                self._score_cache[key] = self._weighted_jacobian(current.names,
+                                                                 np.array([current.theta[k] for k in own]))
+            J[:, [names.index(k) for k in own]] = self._score_cache[key]
+        cls = fx.effect_class(candidate)
+        sig = np.repeat([self.sigma[c] for c in chans], cp.n)
+        nom = theta[: len(self.plant.nominal_defaults())]
+        for q in cls.parameters:
+            k = names.index(f"{candidate}.{q.name}")
+            h = 1e-3 * abs(q.small - q.off)
+            sims = []
+            for sgn in (1.0, -1.0):
+                tv = theta.copy()
+                tv[k] += sgn * h
+                sim = self.plant.simulate(self.rec, with_values(canonical(set_), names, tv), nominal=nom)
+                sims.append(np.concatenate([cp.weights * sim[c][cp.rows] for c in chans]))
+            J[:, k] = (sims[0] - sims[1]) / (2.0 * h) / sig
+        return J
 
     def screen(self, candidates: list[str], current: Fit) -> dict[str, tuple[float, int]]:
         """Score statistics of several candidates at ``current``: {name: (LM, dof)}."""

@@ -194,7 +194,7 @@ class SEAPlant(Plant):
         f = self.model.smooth_function(rec.t, rec[self.columns["phi"]], list(effects), rows=rows,
                                        eps_phi=self.eps_phi, eps_q=self.eps_q, newton_steps=self.newton_steps,
                                        max_delay=self.max_delay)
-        return f.expand()
+        return f if f.is_a("SXFunction") else f.expand()
 
     def parameter_defaults(self, effects):
         """Effect parameters with the delay bounded by ``max_delay`` (what the smooth part
