@@ -29,6 +29,16 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Sequence
 
+
+def small_blas():
+    """Context in which BLAS runs on one thread. Least-squares problems of exo_opt have at
+    most a few hundred columns, where extra BLAS threads only contend for the cores: on a
+    loaded 2-core machine a 1500×112 pivoted QR took 6.5 s threaded against 0.07 s on one
+    thread, and the doctor's 20 000-sample dot products 24 ms against 0.1 ms."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
 from exo_opt.errors import ExoOptError
 
 _CACHE: dict[str, Any] = {}

@@ -126,3 +126,21 @@ def test_bad_solver_names_and_lm_on_a_constrained_problem_are_refused():
     with pytest.raises(ProblemError, match="needs a problem without constraints or latent variables") as err:
         pb.setup()
     assert "\n" not in str(err.value)
+
+
+def test_score_without_building_the_candidate_set_agrees_with_the_smooth_chain_score():
+    """The score test's two Jacobians — the fitted model's own plus exact-simulation columns
+    for the candidate (``lm``), and the smooth chain of the enlarged set (``ipopt``) — give
+    the same statistic to a few per cent, on a present effect (large) and absent ones."""
+    lm, ip = _sea_problem("lm"), _sea_problem("ipopt")
+    start = {"time_delay.delay": 0.004}
+    cur_lm, cur_ip = lm.fit(["time_delay"], start=start), ip.fit(["time_delay"], start=start)
+    out = {}
+    for c in ("backlash", "coulomb_friction", "sensor_offset", "series_compliance"):
+        a, b = lm.score(cur_lm, c)[0], ip.score(cur_ip, c)[0]
+        out[c] = (a, b)
+        assert abs(a - b) <= 0.05 * max(b, 20.0), (c, a, b)
+    from scipy.stats import chi2
+
+    assert out["backlash"][0] > 10 * chi2.isf(1e-3, 2)   # the hidden one is far past the test's threshold
+    assert out["sensor_offset"][0] < chi2.isf(1e-3, 1)    # an absent, separable one is not

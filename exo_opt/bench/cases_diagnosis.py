@@ -99,7 +99,10 @@ def _case_20k():
         info["rms_after_over_noise"] = {c: d.final.rms()[c] / d.sigma[c] for c in d.sigma}
 
     def run_base():
-        info["baseline_named"] = exhaustive_baseline(plant, case.recording)
+        from exo_opt.executor import small_blas
+
+        with small_blas():  # the same BLAS threading as the doctor's
+            info["baseline_named"] = exhaustive_baseline(plant, case.recording)
 
     return run_exo, run_base, info
 

@@ -54,7 +54,8 @@ def _synthetic_inputs():
 
 def _setup():
     from exo_opt.dynamics.identification import (NormalEquations, base_least_squares, consistent_fit,
-                                                 residual_weights, small_blas)
+                                                 residual_weights)
+    from exo_opt.executor import small_blas
 
     st, q, v, a, tau, what = _tiago_inputs() if TIAGO is not None else _synthetic_inputs()
     X = st.regressor(q, v, a)

@@ -26,7 +26,7 @@ def run(args) -> int:
     print(result.summary())
     t = result.diagnosis.timings
     stages = ", ".join(f"{k} {v:.2f}" for k, v in t.items() if k not in ("setup_s", "ipopt_s", "solves"))
-    print(f"time per stage [s]: {stages}; {t['solves']} IPOPT solves {t['ipopt_s']:.2f} s, "
+    print(f"time per stage [s]: {stages}; {t['solves']} solves {t['ipopt_s']:.2f} s, "
           f"model set-up {t['setup_s']:.2f} s")
     print(f"wrote {Path(args.out) / 'diagnosis.json'}")
     return 0

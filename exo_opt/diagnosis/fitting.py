@@ -15,8 +15,10 @@ change). It solves the weighted MAP problem
 
     min_θ  ½ Σ_c Σ_k ((ŷ_c(θ)_k − y_ck)/σ_c)²  +  ½ Σ_j ((θ_j − off_j)/σ_p,j)²,  lower ≤ θ ≤ upper
 
-with σ_c the channel's noise floor and the effect priors centred on "off" (IPOPT,
-Gauss–Newton Hessian). Every fit is then evaluated with the plant's *exact* simulation at
+with σ_c the channel's noise floor and the effect priors centred on "off", by a bounded
+Levenberg–Marquardt on one CasADi function of the weighted residual and its exact Jacobian
+(``FitSettings.solver = "lm"``, the default: building an IPOPT NLP for a 2000-row series cost
+more than all its solves) or by IPOPT with the Gauss–Newton Hessian (``"ipopt"``). Every fit is then evaluated with the plant's *exact* simulation at
 the full sample rate: residuals e_c = y_c − ŷ_c, weighted RSS χ² = Σ (e_c/σ_c)², effective
 sample count (AR(1) at the plant's ``residual_spacing``, 1 for white sensor noise,
 :func:`exo_opt.signals.residuals.effective_samples`) and BIC with it.
@@ -32,7 +34,10 @@ factor √(N/N_eff) for autocorrelated residuals (:meth:`Fitter.scaled_standard_
 **Score (Lagrange-multiplier) statistic** of a candidate c at a fitted model E: with r the
 weighted exact residuals of E on the fitting rows and J the weighted Jacobian of the smooth
 chain of E ∪ {c} at (θ̂_E, c at a tenth of its small magnitude — "off" itself is a kink of
-memory effects, see :func:`_probe`), LM = g_cᵀ[(JᵀJ)⁻¹]_cc g_c / ĉ, g = Jᵀr, computed as the
+memory effects, see :func:`_probe`; when E ∪ {c} keeps E's fitting rows, J is E's own Jacobian
+beside central differences of the exact simulation in c's parameters, so no model of
+E ∪ {c} is built to test c, :meth:`Fitter._score_jacobian`),
+LM = g_cᵀ[(JᵀJ)⁻¹]_cc g_c / ĉ, g = Jᵀr, computed as the
 drop of ‖r‖² when a Gauss–Newton step may use c's columns besides the nuisance ones (the same
 at the restricted optimum; bounded when c is nearly collinear with them), and ĉ the residual
 variance after the step that adds c, inflated by N/N_eff for autocorrelation and never below

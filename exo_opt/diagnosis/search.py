@@ -345,6 +345,14 @@ class Workflow:
 
     # --------------------------------------------------------------------- run
     def run(self) -> Diagnosis:
+        """The workflow (module docstring), with BLAS on one thread
+        (:func:`~exo_opt.executor.small_blas`: its products are a few columns long)."""
+        from exo_opt.executor import small_blas
+
+        with small_blas():
+            return self._run()
+
+    def _run(self) -> Diagnosis:
         S = self.settings
         bar = None
         if self.progress:

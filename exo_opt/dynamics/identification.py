@@ -47,6 +47,7 @@ from exo_opt.dynamics.pseudo_inertia import (log_cholesky_factor, log_cholesky_f
                                              pseudo_inertia)
 from exo_opt.dynamics.rigid_body import RigidBodyModel
 from exo_opt.errors import ProblemError, SolverError
+from exo_opt.executor import small_blas
 
 EXPAND = False  # MX graph: building the expanded SX Hessian costs more than it saves here
 FRICTION_TERMS = ("viscous", "coulomb", "offset", "actuator_inertia")
@@ -106,15 +107,6 @@ class IdentificationSetup:
     def regressor(self, q, v, a) -> np.ndarray:
         """Augmented regressor X (N, n, p)."""
         return np.concatenate([self.model.regressor(q, v, a), self.friction.columns(v, a)], axis=2)
-
-
-def small_blas():
-    """Context in which BLAS runs on one thread: the matrices here have ≤ a few hundred
-    columns, where extra BLAS threads only contend for the cores (on a loaded 2-core
-    machine a 1500×112 pivoted QR took 6.5 s threaded against 0.07 s on one thread)."""
-    from threadpoolctl import threadpool_limits
-
-    return threadpool_limits(limits=1, user_api="blas")
 
 
 def make_setup(model: RigidBodyModel, friction: FrictionModel, fit: np.ndarray | None = None,
