@@ -522,7 +522,7 @@ class Fitter:
         sim = self.plant.simulate(self.rec, effs, nominal=nom)
         res = {c: self.rec[c] - sim[c] for c in self.plant.channels}
         chi2 = float(sum(np.sum((res[c] / self.sigma[c]) ** 2) for c in res))
-        n_eff = float(sum(rs.effective_samples(res[c], self.plant.residual_spacing) for c in res))
+        n_eff = float(sum(self.plant.effective_samples(self.rec, res[c]) for c in res))
         n = int(sum(r.size for r in res.values()))
         return Fit(names, vals, {}, {}, res, chi2, n, n_eff, len(act))
 
@@ -560,7 +560,7 @@ class Fitter:
         # residual variance after the step that adds the candidate: the noise left once it is
         # allowed, inflated by N/N_eff for autocorrelation, never below the noise floor
         ru = r1.reshape(len(chans), -1)[:, cp.uniform]
-        n_eff = sum(rs.effective_samples(x, self.plant.residual_spacing / self.decimate) for x in ru)
+        n_eff = sum(self.plant.effective_samples(self.rec, x, self.decimate) for x in ru)
         c = max(float(np.mean(ru ** 2)) * ru.size / max(n_eff, 1.0), 1.0)
         return max(float(r0 @ r0 - r1 @ r1), 0.0) / c, len(cand)
 

@@ -36,6 +36,7 @@ import numpy as np
 from exo_opt import effects as fx
 from exo_opt.calibration.parameters import ParameterDefault
 from exo_opt.errors import UnknownName
+from exo_opt.signals import residuals as rs
 
 from exo_opt.signals.recording import Recording, read_csv as _read_csv
 
@@ -128,6 +129,17 @@ class Plant:
         the fits' sandwich covariance (:meth:`~exo_opt.diagnosis.fitting.Fitter.bandwidth`);
         None: the plant does not know (raw inputs), the bandwidth comes from the data."""
         return None
+
+    def effective_samples(self, rec: Recording, residual: np.ndarray, decimate: int = 1) -> float:
+        """Effective number of independent samples in one channel's residual [samples]: the
+        count the workflow uses for BIC (``Fit.n_eff``), the score test's inflation N/N_eff and
+        the AR(1)-scaled standard errors. ``residual`` is sampled every ``decimate``-th row of
+        ``rec``. Default: the AR(1) count at the plant's ``residual_spacing``,
+        N_eff = (N/m)(1 − ρ_m)/(1 + ρ_m), m = residual_spacing/decimate
+        (:func:`exo_opt.signals.residuals.effective_samples`); a plant whose signal processing
+        sets the residual's correlation (e.g. a low-pass) may count from its long-run
+        variance instead."""
+        return rs.effective_samples(residual, self.residual_spacing / max(int(decimate), 1))
 
     def effect_channels(self, effect: fx.Effect) -> list[str]:
         """Channels an effect changes (measurement effects name theirs; others: all)."""

@@ -62,6 +62,7 @@ import numpy as np
 
 from exo_opt import effects as fx
 from exo_opt.diagnosis.plant import Plant, effect_parameter_defaults
+from exo_opt.signals import residuals as rs
 from exo_opt.errors import ProblemError
 
 
@@ -155,7 +156,10 @@ class JointPlant(Plant):
     max_delay: largest delay the smooth part represents [s]; torque_noise: σ of the torque
     channel's white noise when it was low-pass filtered [N·m] (None: the workflow estimates
     it from the channel); residual_spacing: samples per independent residual sample (1/g²
-    of that low-pass; 1 unfiltered).
+    of that low-pass; 1 unfiltered), used for the held-out χ² and the testability;
+    sample_count: how the residual's effective samples are counted (BIC, score test,
+    :meth:`effective_samples`): "long_run" (from its Bartlett long-run variance at the
+    sandwich's bandwidth, the default) or "ar1" (the AR(1) count at ``residual_spacing``).
     """
 
     joint: str
@@ -167,6 +171,7 @@ class JointPlant(Plant):
     unit: str = "N m"
     torque_noise: float | None = None
     residual_spacing: float = 1.0
+    sample_count: str = "long_run"
 
     stages = ("timing", "joint_torque")
     noisy_inputs: list = field(default_factory=list)
@@ -291,6 +296,30 @@ class JointPlant(Plant):
 
     def effect_channels(self, effect):
         return [self.torque]
+
+    def effective_samples(self, rec, residual, decimate=1):
+        """Effective samples of the torque residual, counted as the fits' sandwich errors
+        see it (``sample_count = "long_run"``): N_eff = N γ̂₀/Ω̂ with Ω̂ the Bartlett long-run
+        variance at the sandwich's bandwidth L = :meth:`correlation_samples` (one period of
+        the conditioning cut-off f_c; L/decimate on a decimated residual),
+        :func:`~exo_opt.signals.residuals.long_run_effective_samples`.
+
+        Why not the AR(1) count: the residual is white torque noise (raw, or low-passed at f_c
+        with ``filter_torque``) plus model error of the filtered kinematics, band-limited to
+        f_c or slower. A band-limited residual has ρ₁ → 1, and (1 − ρ₁)/(1 + ρ₁) collapses to
+        a handful of samples although a signal of cut-off f_c over T seconds carries about
+        2 f_c T independent values (for white noise low-passed at f_c the long-run count
+        gives N g² ≈ 2 f_c T, g² = Σ h_k²). Slow model error adds at most (L + 1) γ₀ to Ω̂,
+        so N_eff ≥ N/(L + 1) ≈ f_c T: one independent value per cut-off period, the
+        resolution at which the conditioning lets the model represent the torque; a single
+        long-run variance for BIC, score test and the sandwich keeps the three consistent.
+        Without conditioning facts (no cut-off) or with ``sample_count = "ar1"``: the AR(1)
+        count at ``residual_spacing`` (:meth:`Plant.effective_samples`)."""
+        L = self.correlation_samples(rec) if self.sample_count == "long_run" else None
+        if L is None:
+            return super().effective_samples(rec, residual, decimate)
+        lags = min(int(round(L / max(int(decimate), 1))), len(residual) // 4)  # the sandwich's cap, N/4
+        return rs.long_run_effective_samples(residual, lags)
 
     def correlation_samples(self, rec):
         """⌈1/(f_c Δt)⌉ samples, one period of the conditioning cut-off f_c [Hz] (from the

@@ -22,6 +22,7 @@ Problem file (TOML, SI units)::
     velocity_scale = 1e-4                # optional: v_s of the smooth Coulomb sign [rad/s] (default: rest/10)
     max_delay = 0.05                     # largest delay the fit represents [s]
     filter_torque = false                # true: the torque through the kinematics' low-pass (parallel filtering)
+    sample_count = "long_run"            # effective samples for BIC / score test ("ar1": the AR(1) count)
     # ... and any DiagnosisSettings / FitSettings field
 
 Several ``--data`` files are merged on their time column (identical stamps required). The
@@ -62,6 +63,7 @@ VOCABULARY = {"viscous_friction": "viscous_friction", "coulomb_friction": "joint
 
 
 NOMINAL_MODES = ("trusted", "refit")
+SAMPLE_COUNTS = ("long_run", "ar1")
 
 
 @dataclass
@@ -76,9 +78,12 @@ class RigidBodySettings:
     filter_torque: pass the recorded torque through the same zero-phase low-pass as the
     kinematics (parallel filtering: τ_f = H[τ] is compared with the model evaluated on
     H-filtered kinematics; the noise floor becomes that of the filtered residual, σ_f = g σ,
-    g² = Σ h_k², and the residual's samples are counted as 1/g² per independent one).
+    g² = Σ h_k², and the held-out χ² and testability count 1/g² samples per independent one).
     False (default): the raw torque (what the recording carries above the cut-off stays in the
-    residual, counted as white noise of the MAD σ)."""
+    residual, counted as white noise of the MAD σ); sample_count: effective samples of the
+    residuals for BIC and the score test, "long_run" (N γ₀/Ω from the Bartlett long-run
+    variance at the sandwich's bandwidth, :meth:`JointPlant.effective_samples`; default) or
+    "ar1" (the AR(1) count at the residual spacing, the former count)."""
 
     nominal: str = "trusted"
     rest_velocity: float | None = None
@@ -89,6 +94,7 @@ class RigidBodySettings:
     saturation: float = 0.05
     flat_ratio: float = 0.1
     filter_torque: bool = False
+    sample_count: str = "long_run"
     conditioning: Conditioning = field(default_factory=Conditioning)
     workflow: DiagnosisSettings = field(default_factory=DiagnosisSettings)
 
@@ -108,10 +114,13 @@ def settings_from_table(table: dict, where: str) -> RigidBodySettings:
         wf = workflow_settings(table, where)
     except UnknownName as e:
         raise UnknownName("key", e.name, sorted(set(e.valid) | rb | cond), where=f"{where} [settings]") from None
+    if kw.get("sample_count", "long_run") not in SAMPLE_COUNTS:
+        raise ProblemError(f"{where} [settings]: sample_count = {kw['sample_count']!r} is not valid; valid: "
+                           f"'long_run' (from the residual's long-run variance) or 'ar1' (the AR(1) count)")
     if not isinstance(kw.get("filter_torque", False), bool):
         raise ProblemError(f"{where} [settings]: 'filter_torque' must be true or false, got {kw['filter_torque']!r}")
     for k, v in {**kw, **ck}.items():
-        if k not in ("nominal", "filter_torque") and (isinstance(v, bool) or not isinstance(v, (int, float))):
+        if k not in ("nominal", "filter_torque", "sample_count") and (isinstance(v, bool) or not isinstance(v, (int, float))):
             raise ProblemError(f"{where} [settings]: '{k}' must be a number, got {v!r}")
     return RigidBodySettings(**kw, conditioning=Conditioning(**ck), workflow=wf)
 
@@ -370,7 +379,8 @@ class RigidBodyProblem:
         return JointPlant(joint, self.columns["position"][joint], self.columns["torque"][joint], rest_velocity=rest,
                           velocity_scale=self.settings.velocity_scale, max_delay=self.settings.max_delay,
                           unit="N" if model.prismatic[joint] else "N m", torque_noise=noise,
-                          residual_spacing=float(info.get("residual_spacing", 1.0)) if filtered else 1.0)
+                          residual_spacing=float(info.get("residual_spacing", 1.0)) if filtered else 1.0,
+                          sample_count=self.settings.sample_count)
 
     def effect_names(self) -> list[str]:
         return [VOCABULARY.get(c, c) for c in (self.candidates or list(VOCABULARY))]

@@ -103,6 +103,36 @@ def effective_samples(r: np.ndarray, spacing: float = 1.0) -> float:
     return float(len(r) / m * (1 - rho) / (1 + rho))
 
 
+def long_run_effective_samples(r: np.ndarray, bandwidth: int) -> float:
+    """Effective number of independent samples of a residual from its long-run variance:
+
+        N_eff = N γ̂₀ / Ω̂,   Ω̂ = γ̂₀ + 2 Σ_{h=1}^{L} (1 − h/(L+1)) γ̂_h
+
+    (γ̂_h = Σ_t ẽ_t ẽ_{t+h} / N of the demeaned residual ẽ; Ω̂ the Bartlett / Newey–West
+    long-run variance, :func:`long_run_covariance`, at L = ``bandwidth`` samples), clipped to
+    [1, N]. N_eff is the count for which the sample mean's variance is that of N_eff
+    independent samples, Var(ē) = γ₀/N_eff (N Var(ē) → 2π f(0) = Ω as N grows), which is
+    what a BIC term or a score statistic needs: the χ² a slow spurious parameter takes out of
+    the residual scales with Ω, its BIC penalty with N_eff. Cases: white noise gives N;
+    AR(1) gives N(1 − ρ)/(1 + ρ) (for L ≫ 1/(1 − ρ)), the formula of
+    :func:`effective_samples`; white noise low-passed at f_c (sampling step Δt, an ideal
+    band of two-sided width 2 f_c) gives N · 2 f_c Δt = 2 f_c T independent values over
+    T = N Δt — the lag-1 AR(1) count, with ρ₁ → 1, gives a small fraction of that. The
+    window bounds what slow structure can do: with Ω̂ ≤ (L + 1) γ̂₀ (Bartlett weights of an
+    L+1 box) N_eff never falls below N/(L+1), so a residual of white noise plus slow model
+    error counts at least one sample per window instead of collapsing to a handful."""
+    x = np.asarray(r, dtype=float).ravel()
+    n = x.size
+    if n < 2:
+        return float(max(n, 1))
+    x = x - x.mean()
+    g0 = float(x @ x)
+    if g0 <= 0:
+        return float(n)
+    omega = float(long_run_covariance(x[:, None], int(bandwidth))[0, 0])
+    return float(np.clip(n * g0 / max(omega, 1e-300), 1.0, n))
+
+
 @dataclass
 class LagEstimate:
     """Lag of y behind u [s] from the peak of the cross-correlation of their derivatives."""
