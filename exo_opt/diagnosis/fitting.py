@@ -18,8 +18,10 @@ change). It solves the weighted MAP problem
 with σ_c the channel's noise floor and the effect priors centred on "off" (IPOPT,
 Gauss–Newton Hessian). Every fit is then evaluated with the plant's *exact* simulation at
 the full sample rate: residuals e_c = y_c − ŷ_c, weighted RSS χ² = Σ (e_c/σ_c)², effective
-sample count (AR(1) at the plant's ``residual_spacing``, 1 for white sensor noise,
-:func:`exo_opt.signals.residuals.effective_samples`) and BIC with it.
+sample count (the plant's, :meth:`~exo_opt.diagnosis.plant.Plant.effective_samples`: by
+default AR(1) at its ``residual_spacing``, 1 for white sensor noise,
+:func:`exo_opt.signals.residuals.effective_samples`; the rigid-body plant counts from the
+residual's long-run variance at the sandwich's bandwidth) and BIC with it.
 
 **Standard errors** (``FitSettings.covariance``): by default the heteroskedasticity- and
 autocorrelation-consistent sandwich B⁻¹ Ω̂ B⁻¹ — bread B = JᵀJ + P⁻¹ (Gauss–Newton Hessian

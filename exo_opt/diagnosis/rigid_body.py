@@ -318,8 +318,10 @@ class JointPlant(Plant):
         L = self.correlation_samples(rec) if self.sample_count == "long_run" else None
         if L is None:
             return super().effective_samples(rec, residual, decimate)
-        lags = min(int(round(L / max(int(decimate), 1))), len(residual) // 4)  # the sandwich's cap, N/4
-        return rs.long_run_effective_samples(residual, lags)
+        dec = max(int(decimate), 1)
+        lags = min(int(round(L / dec)), len(residual) // 4)  # the sandwich's cap, N/4
+        noise = len(residual) * dec / max(self.residual_spacing, float(dec))  # independent noise samples
+        return min(rs.long_run_effective_samples(residual, lags), max(noise, 1.0))
 
     def correlation_samples(self, rec):
         """⌈1/(f_c Δt)⌉ samples, one period of the conditioning cut-off f_c [Hz] (from the
