@@ -21,8 +21,8 @@ of truths inside the 95 % intervals.
 
 ``--set KEY=VALUE`` (repeatable, before the other arguments) sets a ``[settings]`` key of the
 diagnosis problem for every recording, e.g. ``--set covariance=ar1`` (the AR(1)-scaled
-Gauss–Newton errors the doctor reported before the sandwich ones) or
-``--set filter_torque=true``.
+Gauss–Newton errors the doctor reported before the sandwich ones), ``--set filter_torque=true``
+or ``--set testable_chi2=25`` (numbers are read as numbers).
 """
 
 from __future__ import annotations
@@ -59,6 +59,18 @@ def use_model(name: str) -> None:
     if name not in MODELS:
         raise SystemExit(f"unknown model '{name}' (valid: {', '.join(MODELS)})")
     MODEL, JOINTS, REFERENCE = name, MODELS[name]["joints"], MODELS[name]["reference"]
+def parse_value(text: str):
+    """A ``--set`` value: true / false, a number, else the text."""
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 SETS = [["viscous_friction"], ["joint_coulomb_friction"], ["torque_offset"], ["actuator_inertia"], ["time_delay"],
         ["viscous_friction", "joint_coulomb_friction"], ["torque_offset", "actuator_inertia"]]
 
@@ -180,7 +192,7 @@ if __name__ == "__main__":
             use_model(sys.argv[2])
         else:
             key, _, value = sys.argv[2].partition("=")
-            SETTINGS[key] = {"true": True, "false": False}.get(value.lower(), value)
+            SETTINGS[key] = parse_value(value)
         del sys.argv[1:3]
     if len(sys.argv) > 1 and sys.argv[1] == "spread":
         spread(int(sys.argv[2]) if len(sys.argv) > 2 else 8)

@@ -102,6 +102,19 @@ def test_joint_plant_counts_from_the_long_run_variance_at_the_sandwich_bandwidth
     assert plant.effective_samples(_recording(e, None), e) == rs.effective_samples(e, 1.0)
 
 
+def test_filtered_white_noise_counts_its_independent_samples():
+    """White noise through the conditioning's zero-phase Butterworth (``filter_torque``):
+    the plant counts N g², the independent noise samples, never more."""
+    from exo_opt.signals.conditioning import lowpass, lowpass_noise_gain
+
+    g2 = lowpass_noise_gain(FS, FC)
+    y = lowpass(np.random.default_rng(4).standard_normal(20_000), FS, FC)
+    plant = JointPlant("j", "q_j", "tau_j", residual_spacing=1 / g2)
+    n = plant.effective_samples(_recording(y, FC), y)
+    assert 0.85 * y.size * g2 < n <= y.size * g2 * (1 + 1e-12)
+    assert rs.effective_samples(y) < 0.4 * y.size * g2  # the lag-1 count
+
+
 def test_other_plants_keep_the_ar1_count():
     from exo_opt.diagnosis.plant import Plant
 

@@ -313,7 +313,11 @@ class JointPlant(Plant):
         so N_eff ≥ N/(L + 1) ≈ f_c T: one independent value per cut-off period, the
         resolution at which the conditioning lets the model represent the torque; a single
         long-run variance for BIC, score test and the sandwich keeps the three consistent.
-        Without conditioning facts (no cut-off) or with ``sample_count = "ar1"``: the AR(1)
+        The count is capped at the residual's independent noise samples, N/m with m =
+        ``residual_spacing`` (N unfiltered, N g² with ``filter_torque``): a one-period window
+        sums only the main lobe of filtered white noise's spectrum at 0 and under-reads its
+        long-run variance by about a fifth, and no residual counts more independent values
+        than its noise has. Without conditioning facts (no cut-off) or with ``sample_count = "ar1"``: the AR(1)
         count at ``residual_spacing`` (:meth:`Plant.effective_samples`)."""
         L = self.correlation_samples(rec) if self.sample_count == "long_run" else None
         if L is None:
