@@ -111,7 +111,8 @@ class Plant:
     residual_spacing: float = 1.0
     """Samples one independent residual sample spans (1: white sensor noise); a channel
     low-pass filtered with white-noise variance ratio g² has 1/g². The workflow counts
-    effective samples (BIC, standard errors, scores) and held-out χ² with it."""
+    held-out χ² and testability with it, and the default :meth:`effective_samples`
+    (BIC, scores, AR(1)-scaled standard errors)."""
 
     input_units: dict[str, str] = {}
     unmeasured_noise = None

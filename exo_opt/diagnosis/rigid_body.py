@@ -24,9 +24,11 @@ velocity reversal). The residual's noise is then filtered white noise: σ_f = g 
 raw channel's white noise (MAD of third differences) and g² = Σ h_k² the filter's
 white-noise variance ratio (≈ 2 f_c Δt), correlated over 1/g² samples; the plant gives σ_f
 as the channel's noise floor and 1/g² as its ``residual_spacing``, with which the workflow
-counts effective samples (BIC, standard errors, scores) and held-out χ².
+counts the held-out χ² and the testability in independent samples.
 ``filter_torque = false`` (the default) keeps the raw torque, whose noise floor is the MAD of
-its third differences.
+its third differences. In both modes the residual's effective samples (BIC, score test) are
+counted from its long-run variance at the sandwich's bandwidth, at most N/``residual_spacing``
+(:meth:`JointPlant.effective_samples`).
 
 **Per joint.** Joint-level effects (stage ``joint_torque``, and the reused ``time_delay``)
 change only their own joint's torque, so each tested joint is one :class:`JointPlant`
