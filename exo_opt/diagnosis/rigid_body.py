@@ -319,8 +319,9 @@ class JointPlant(Plant):
         ``residual_spacing`` (N unfiltered, N g² with ``filter_torque``): a one-period window
         sums only the main lobe of filtered white noise's spectrum at 0 and under-reads its
         long-run variance by about a fifth, and no residual counts more independent values
-        than its noise has. Without conditioning facts (no cut-off) or with ``sample_count = "ar1"``: the AR(1)
-        count at ``residual_spacing`` (:meth:`Plant.effective_samples`)."""
+        than its noise has. Without conditioning facts (no cut-off) or with
+        ``sample_count = "ar1"``: the AR(1) count at ``residual_spacing``
+        (:meth:`Plant.effective_samples`)."""
         L = self.correlation_samples(rec) if self.sample_count == "long_run" else None
         if L is None:
             return super().effective_samples(rec, residual, decimate)
