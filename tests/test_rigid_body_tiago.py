@@ -44,13 +44,20 @@ def test_friction_named_and_residual_halved(tiago):
             assert list(e["parameters"].values())[0] > 0
 
 
-def test_out_of_sample_improvement(tiago):
-    """Fit on the first half of the run, predict the second half with the named effects."""
+@pytest.mark.parametrize("filter_torque", [False, True])
+def test_out_of_sample_improvement(tiago, filter_torque):
+    """Fit on the first half of the run, predict the second half with the named effects.
+    With the filtered torque the half run's residual is slow model error; counted by its
+    lag-1 autocorrelation it left 3.4 effective samples on arm_2 and the doctor named
+    nothing there; the long-run count keeps at least one sample per cut-off period."""
+    from dataclasses import replace
+
     from exo_opt import effects as fx
     from exo_opt.diagnosis.plant import Recording
     from exo_opt.diagnosis.rigid_body import rigid_column
 
     problem, model, rec = tiago
+    problem = replace(problem, settings=replace(problem.settings, filter_torque=filter_torque))
     t_mid = 0.5 * (rec.t[0] + rec.t[-1])
     first, second = (Recording({k: v[m] for k, v in rec.columns.items()}, rec.source)
                      for m in (rec.t < t_mid, rec.t >= t_mid))
@@ -61,6 +68,8 @@ def test_out_of_sample_improvement(tiago):
             continue
         effs = r.diagnosis.final.effects()
         assert any(e.name == "joint_coulomb_friction" for e in effs)
+        f = r.diagnosis.final
+        assert f.n / (r.plant.correlation_samples(d.recording) + 1) <= f.n_eff <= f.n / r.plant.residual_spacing
         y = crec[r.plant.torque]
         before = np.sqrt(np.mean((y - crec[rigid_column(r.joint)]) ** 2))
         after = np.sqrt(np.mean((y - r.plant.simulate(crec, effs)[r.plant.torque]) ** 2))
