@@ -20,8 +20,10 @@ Levenberg–Marquardt on one CasADi function of the weighted residual and its ex
 (``FitSettings.solver = "lm"``, the default: building an IPOPT NLP for a 2000-row series cost
 more than all its solves) or by IPOPT with the Gauss–Newton Hessian (``"ipopt"``). Every fit is then evaluated with the plant's *exact* simulation at
 the full sample rate: residuals e_c = y_c − ŷ_c, weighted RSS χ² = Σ (e_c/σ_c)², effective
-sample count (AR(1) at the plant's ``residual_spacing``, 1 for white sensor noise,
-:func:`exo_opt.signals.residuals.effective_samples`) and BIC with it.
+sample count (the plant's, :meth:`~exo_opt.diagnosis.plant.Plant.effective_samples`: by
+default AR(1) at its ``residual_spacing``, 1 for white sensor noise,
+:func:`exo_opt.signals.residuals.effective_samples`; the rigid-body plant counts from the
+residual's long-run variance at the sandwich's bandwidth) and BIC with it.
 
 **Standard errors** (``FitSettings.covariance``): by default the heteroskedasticity- and
 autocorrelation-consistent sandwich B⁻¹ Ω̂ B⁻¹ — bread B = JᵀJ + P⁻¹ (Gauss–Newton Hessian
@@ -552,7 +554,7 @@ class Fitter:
         sim = self.plant.simulate(self.rec, effs, nominal=nom)
         res = {c: self.rec[c] - sim[c] for c in self.plant.channels}
         chi2 = float(sum(np.sum((res[c] / self.sigma[c]) ** 2) for c in res))
-        n_eff = float(sum(rs.effective_samples(res[c], self.plant.residual_spacing) for c in res))
+        n_eff = float(sum(self.plant.effective_samples(self.rec, res[c]) for c in res))
         n = int(sum(r.size for r in res.values()))
         return Fit(names, vals, {}, {}, res, chi2, n, n_eff, len(act))
 
@@ -590,7 +592,7 @@ class Fitter:
         # residual variance after the step that adds the candidate: the noise left once it is
         # allowed, inflated by N/N_eff for autocorrelation, never below the noise floor
         ru = r1.reshape(len(chans), -1)[:, cp.uniform]
-        n_eff = sum(rs.effective_samples(x, self.plant.residual_spacing / self.decimate) for x in ru)
+        n_eff = sum(self.plant.effective_samples(self.rec, x, self.decimate) for x in ru)
         c = max(float(np.mean(ru ** 2)) * ru.size / max(n_eff, 1.0), 1.0)
         return max(float(r0 @ r0 - r1 @ r1), 0.0) / c, len(cand)
 
