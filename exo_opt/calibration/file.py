@@ -12,7 +12,7 @@ Layout (every table documented in docs/calibration.md; unknown keys are errors):
     [samples]      selection = "all" | "random" | "uniform" | "designed", count, decimate, criterion
     [experiment]   design-experiment settings (exo_opt.experiment.design)
     [data]         csv, time, strict
-    [data.synthetic]  truth, duration, rate, noise, [[data.synthetic.sweep]]
+    [data.synthetic]  truth, duration, rate, noise, [[data.synthetic.sweep]], sweep_file
     [validation]   csv | synthetic = {duration, phase_shift, seed_offset}
     [monte_carlo]  runs, spread, center, resample, prior_mean, tolerance, validate
     [solver]       tol, max_iter, hessian, print_level, starts, expand, separable, ipopt
@@ -67,7 +67,9 @@ def build_model(path: Path, spec: dict):
 @dataclass(frozen=True)
 class Synthetic:
     """``[data.synthetic]``: truth {parameter: value}, sweep inputs, duration [s], rate [Hz],
-    noise {column: σ}, seed."""
+    noise {column: σ}, seed; ``recorded``: the (duration, rate, sweep tables) of a
+    ``sweep_file`` that replaces the sweep of the fit recording (e.g. one written by
+    ``exo-opt design-experiment``; the validation recording keeps the file's own sweep)."""
 
     truth: dict
     sweep: tuple
@@ -75,6 +77,7 @@ class Synthetic:
     rate: float
     noise: dict
     seed: int
+    recorded: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -123,6 +126,16 @@ class CalibrationTask:
         return Sweep([SineInput(**s) for s in syn.sweep], float(duration if duration is not None else syn.duration),
                      syn.rate)
 
+    def _fit_sweep(self):
+        """The sweep of the fit recording: the ``sweep_file``'s when given, else the file's own."""
+        from exo_opt.calibration.synthetic import SineInput, Sweep
+
+        rec = self.synthetic.recorded
+        if rec is None:
+            return self._sweep()
+        duration, rate, tables = rec
+        return Sweep([SineInput(**s) for s in tables], float(duration), float(rate))
+
     def truth(self) -> dict:
         return dict(self.synthetic.truth) if self.synthetic else {}
 
@@ -139,7 +152,7 @@ class CalibrationTask:
             rec = read_csv(self.data_csv)
         elif syn is not None:
             truth = dict(syn.truth)
-            rec = simulate(self.model, self._theta_with(truth), self._sweep(), syn.noise,
+            rec = simulate(self.model, self._theta_with(truth), self._fit_sweep(), syn.noise,
                            np.random.default_rng(syn.seed + seed))
         else:
             raise ProblemError(f"{self.path}: no data: give [data] csv, [data.synthetic] or --data CSV")
@@ -290,17 +303,49 @@ def _synthetic(path: Path, d: dict) -> Synthetic | None:
         return None
     where = f"{path}: [data.synthetic]"
     syn = d["synthetic"]
-    check_keys(syn, {"truth", "duration", "rate", "noise", "sweep", "seed"}, where)
-    sweep = []
-    for s in syn.get("sweep", []):
-        check_keys(s, {"name", "center", "amplitude", "frequency", "phase", "follow"},
-                   f"{path}: [[data.synthetic.sweep]]")
-        sweep.append(dict(s))
+    check_keys(syn, {"truth", "duration", "rate", "noise", "sweep", "seed", "sweep_file"}, where)
+    sweep = _sweep_tables(syn.get("sweep", []), f"{path}: [[data.synthetic.sweep]]")
+    recorded = None
+    if "sweep_file" in syn:
+        from exo_opt.config import read_toml
+
+        sf = resolve_relative(path, syn["sweep_file"])
+        if not sf.exists():
+            raise ProblemError(f"{where}: sweep_file {sf} does not exist")
+        t = read_toml(sf)
+        check_keys(t, {"duration", "rate", "sweep"}, str(sf))
+        if not t.get("sweep"):
+            raise ProblemError(f"{sf}: no [[sweep]] tables")
+        recorded = (number(t, "duration", str(sf), unit="s", positive=True),
+                    number(t, "rate", str(sf), syn.get("rate", 100.0), unit="Hz", positive=True),
+                    _sweep_tables(t["sweep"], f"{sf}: [[sweep]]"))
     noise = {k: number(syn.get("noise", {}), k, f"{where} noise", nonnegative=True) for k in syn.get("noise", {})}
     truth = {k: number(syn.get("truth", {}), k, f"{where} truth") for k in syn.get("truth", {})}
     return Synthetic(truth, tuple(sweep), number(syn, "duration", where, 20.0, unit="s", positive=True),
                      number(syn, "rate", where, 100.0, unit="Hz", positive=True), noise,
-                     int(number(syn, "seed", where, 0)))
+                     int(number(syn, "seed", where, 0)), recorded)
+
+
+def _sweep_tables(tables, where: str) -> tuple:
+    """Checked ``[[sweep]]`` tables (numbers or equal-length lists of numbers, SI)."""
+    out = []
+    for s in tables:
+        check_keys(s, {"name", "center", "amplitude", "frequency", "phase", "follow"}, where)
+        if "name" not in s:
+            raise ProblemError(f"{where}: a sweep table has no 'name'")
+        t = dict(s)
+        for k in ("center", "amplitude", "frequency", "phase"):
+            v = t.get(k)
+            if isinstance(v, list):
+                t[k] = [number({k: x}, k, f"{where} {s['name']}") for x in v]
+            elif v is not None:
+                t[k] = number(t, k, f"{where} {s['name']}")
+        sizes = {len(t[k]) for k in ("amplitude", "frequency", "phase") if isinstance(t.get(k), list)}
+        if len(sizes) > 1 or isinstance(t.get("center"), list):
+            raise ProblemError(f"{where} {s['name']}: amplitude, frequency and phase lists must have one "
+                               f"length, center one number")
+        out.append(t)
+    return tuple(out)
 
 
 def load(path: Path, table: dict) -> CalibrationTask:

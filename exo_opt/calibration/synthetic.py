@@ -4,6 +4,8 @@ A :class:`Sweep` drives each model input with a sinusoid
 
     u_i(t) = c_i + a_i sin(2π f_i t + φ_i) + Σ_j k_ij (u_j(t) − c_j)
 
+(a multi-sine when amplitude, frequency and phase are lists: Σ_h a_ih sin(2π f_ih t + φ_ih), e.g.
+a designed sweep, :mod:`exo_opt.experiment.sweep`)
 (the coupling ``follow = {j: k_ij}`` keeps a joint inside a range that moves with another,
 e.g. the PIP actuator band that shifts with the MCP actuator of a finger exoskeleton).
 :func:`simulate` evaluates the model with the true parameters on the true inputs, drops
@@ -26,14 +28,26 @@ from exo_opt.calibration.models import MeasurementModel
 
 @dataclass
 class SineInput:
-    """One swept input: center c, amplitude a, frequency f [Hz], phase φ [rad], coupling."""
+    """One swept input: center c, amplitude a, frequency f [Hz], phase φ [rad], coupling;
+    amplitude, frequency and phase may be lists of one length (a multi-sine)."""
 
     name: str
     center: float = 0.0
-    amplitude: float = 0.0
-    frequency: float = 0.0
-    phase: float = 0.0
+    amplitude: float | list = 0.0
+    frequency: float | list = 0.0
+    phase: float | list = 0.0
     follow: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        sizes = {len(v) for v in (self.amplitude, self.frequency, self.phase) if isinstance(v, (list, tuple))}
+        if len(sizes) > 1:
+            raise ProblemError(f"sweep of '{self.name}': amplitude, frequency and phase lists differ in length")
+
+    def wave(self, t: np.ndarray, shift: float = 0.0) -> np.ndarray:
+        """Σ_h a_h sin(2π f_h t + φ_h + shift) (without the centre)."""
+        a, f, ph = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, float))
+                                         for v in (self.amplitude, self.frequency, self.phase)))
+        return np.sum(a[:, None] * np.sin(2 * np.pi * f[:, None] * t[None, :] + ph[:, None] + shift), axis=0)
 
 
 @dataclass
@@ -60,9 +74,7 @@ class Sweep:
                 from exo_opt.errors import UnknownName
 
                 raise UnknownName("model input", n, names, where="sweep")
-        base = {n: by[n].center + by[n].amplitude * np.sin(2 * np.pi * by[n].frequency * t + by[n].phase
-                                                           + phase_shift * (k + 1))
-                for k, n in enumerate(by)}
+        base = {n: by[n].center + by[n].wave(t, phase_shift * (k + 1)) for k, n in enumerate(by)}
         out = np.zeros((len(names), len(t)))
         for i, n in enumerate(names):
             if n in by:

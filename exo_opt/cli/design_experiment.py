@@ -1,9 +1,11 @@
-"""``exo-opt design-experiment PROBLEM.toml --out DIR [--duration S] [--samples N] [--criterion d|a|e|target] [--robust R]``.
+"""``exo-opt design-experiment PROBLEM.toml --out DIR [--duration S] [--samples N] [--criterion d|a|e|target] [--robust R] [--design trajectory|samples|sweep]``.
 
 Plans the recording of a calibration problem file (:mod:`exo_opt.experiment.design`):
 writes ``DIR/trajectory.csv`` (``t`` and the model's input columns, inside the limits),
 ``DIR/experiment.json`` (criterion and predicted 95 % intervals, designed vs the problem's
-default excitation) and figures; prints a summary. ``--robust R``: pseudo-Bayesian design,
+default excitation) and figures; prints a summary. Closed chains given ``--duration`` (or
+``--design sweep``): the multi-sine sweep of the synthetic recording, every sample closing
+inside the joint ranges, also written as ``DIR/sweep.toml`` (``[data.synthetic] sweep_file``). ``--robust R``: pseudo-Bayesian design,
 the criterion averaged over R draws of the parameters from the problem's prior (fixed seed).
 Exit 0, or 2 with one line on user error.
 """
@@ -26,11 +28,18 @@ def run(args) -> int:
         if "limits" not in table:
             raise ProblemError(f"{args.limits}: no [limits] table")
         limits = limits_from_table(table["limits"], f"{args.limits}: [limits]")
+    duration = None
+    if args.duration is not None:
+        from exo_opt.config import parse_quantity
+
+        duration = parse_quantity(args.duration, "s", "--duration")
+        if not duration > 0:
+            raise ProblemError(f"--duration must be > 0 s, got {args.duration}")
     if args.samples is not None and args.samples < 1:
         raise ProblemError(f"--samples must be >= 1, got {args.samples}")
     if args.robust is not None and args.robust < 0:
         raise ProblemError(f"--robust must be >= 0 (number of prior draws; 0: local design), got {args.robust}")
-    settings = ExperimentSettings(criterion=args.criterion, duration=args.duration, samples=args.samples,
+    settings = ExperimentSettings(criterion=args.criterion, duration=duration, samples=args.samples,
                                   design=args.design, limits=limits, robust=args.robust)
     out = Path(args.out)
     if (out / "experiment.json").exists():
@@ -46,11 +55,13 @@ def register(sub) -> None:
     p = sub.add_parser("design-experiment", help="design the recording that makes a calibration identifiable")
     p.add_argument("problem", help="calibration problem file (TOML)")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--duration", type=float, metavar="S", help="trajectory duration [s]")
+    p.add_argument("--duration", metavar="S", help="trajectory or sweep duration (e.g. 40 or 40s) [s]")
     p.add_argument("--samples", type=int, metavar="N", help="samples the calibration uses")
     p.add_argument("--criterion", choices=["d", "a", "e", "target"], help="optimality criterion (default d)")
-    p.add_argument("--design", choices=["trajectory", "samples"],
-                   help="continuous trajectory or sample selection (default: trajectory when limits are given)")
+    p.add_argument("--design", choices=["trajectory", "samples", "sweep"],
+                   help="continuous trajectory, sample selection, or the sweep of a closed chain's synthetic "
+                        "recording (default: trajectory when limits are given; sweep for a closed chain "
+                        "given --duration; else samples)")
     p.add_argument("--robust", type=int, metavar="R",
                    help="pseudo-Bayesian design: average the criterion over R draws of the parameters from the "
                         "problem's prior (fixed seed; default 0: local design at the nominal values)")

@@ -4,7 +4,8 @@ Reads the calibration problem (its weights, priors, input noise, channels, its o
 as the *default excitation*) and an optional ``[experiment]`` table of the problem file::
 
     [experiment]
-    design = "trajectory" | "samples"   # default: trajectory when limits are given
+    design = "trajectory" | "samples" | "sweep"   # default: trajectory when limits are given;
+                                        # sweep for a closed chain given a duration
     criterion = "d" | "a" | "e" | "target"
     duration = 60.0                     # [s] trajectory length (default limits.duration_max)
     samples = 300                       # samples the calibration uses (default [samples] count)
@@ -19,6 +20,9 @@ as the *default excitation*) and an optional ``[experiment]`` table of the probl
   relaxed + exchange optimal design (:mod:`.selection`); the greedy D-optimal selection
   (FIGAROH-style baseline) is reported beside it.
 * ``trajectory``: a Fourier joint path (:mod:`.trajectory`) at the bench rate.
+* ``sweep``: closed chains (latent dependent coordinates): the multi-sine sweep of the
+  problem's synthetic recording (:mod:`.sweep`), every sample closing inside the joint ranges;
+  written also as ``DIR/sweep.toml`` for ``[data.synthetic] sweep_file``.
 
 Local or robust: by default the criterion is that of the information at the nominal θ₀
 (a local design). With ``robust = R`` (``--robust R``) it is the pseudo-Bayesian criterion
@@ -48,6 +52,7 @@ from exo_opt.config import format_quantity, unit_label
 from exo_opt.errors import ProblemError
 from exo_opt.experiment import criteria, selection
 from exo_opt.experiment.fisher import Z95, FisherModel, prior_draws
+from exo_opt.experiment.sweep import design_sweep, sweep_toml
 from exo_opt.experiment.trajectory import Limits, design_trajectory
 
 KEYS = {"design", "criterion", "duration", "samples", "harmonics", "targets", "limits", "robust", "robust_seed"}
@@ -109,6 +114,7 @@ class ExperimentDesign:
     units: dict = field(default_factory=dict)
     prior_std: np.ndarray | None = None
     robust: dict = field(default_factory=dict)
+    sweep: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         def block(se):
@@ -143,6 +149,12 @@ class ExperimentDesign:
             out["robust"] = self.robust
             out["units"].update({f"robust.half_width_95_rms.{n}": unit_label(self.units.get(n, ""))
                                  for n in self.names})
+        if self.sweep:
+            out["sweep"] = self.sweep
+            out["units"].update({"sweep.duration": "s", "sweep.rate": "Hz", "sweep.inputs.center": "SI (rad | m)",
+                                 "sweep.inputs.amplitude": "SI (rad | m)", "sweep.inputs.frequency": "Hz",
+                                 "sweep.inputs.phase": "rad", "sweep.speed_max": "SI/s (rad/s | m/s)",
+                                 "sweep.limit_margin": "rad (revolute) | m (prismatic)"})
         if self.rows is not None:
             out["rows"] = [int(r) for r in self.rows]
         if self.limits is not None:
@@ -164,6 +176,10 @@ class ExperimentDesign:
             rc = self.robust["criterion"]
             lines.append(f"  robust criterion (mean over {self.robust['draws']} prior draws of θ): "
                          f"default {rc['default']:.4g} -> designed {rc['designed']:.4g}")
+        if self.sweep:
+            c = self.sweep["closure"]
+            lines.append(f"  sweep {self.sweep['duration']:g} s at {self.sweep['rate']:g} Hz: {c['closed']} of "
+                         f"{c['rows']} samples close inside the joint ranges at the nominal geometry")
         if self.baseline:
             lines.append(f"  greedy D-optimal baseline: criterion {self.baseline['criterion']:.4g}, "
                          f"{self.baseline['time_s']:.2f} s")
@@ -194,6 +210,14 @@ class ExperimentDesign:
         cols = {"t": self.t, **{c: u for c, u in zip(self.columns, self.U)}}
         write_csv(out_dir / "trajectory.csv", Recording(cols, "designed experiment"))
         files = self.figures(out_dir)
+        if self.sweep:
+            from exo_opt.io import write_text_atomic
+
+            write_text_atomic(out_dir / "sweep.toml", sweep_toml(
+                self.sweep["inputs"], self.sweep["duration"], self.sweep["rate"],
+                f"Designed sweep for '{self.problem_name}' (exo-opt design-experiment, criterion {self.criterion}).\n"
+                f"Use it in the problem file: [data.synthetic] sweep_file = \"<this file>\""))
+            files.append(out_dir / "sweep.toml")
         write_json(out_dir / "experiment.json", self.to_json())
         return [out_dir / "trajectory.csv", *files, out_dir / "experiment.json"]
 
@@ -256,12 +280,24 @@ def resolve_settings(task, settings: ExperimentSettings) -> ExperimentSettings:
     limits = settings.limits
     if limits is None and "limits" in t:
         limits = limits_from_table(t["limits"], f"{task.path}: [experiment.limits]")
-    design = settings.design or t.get("design") or ("trajectory" if limits is not None else "samples")
-    if design not in ("trajectory", "samples"):
-        raise ProblemError(f"{task.path}: [experiment] design '{design}' unknown; valid: trajectory, samples")
+    duration = settings.duration if settings.duration is not None else t.get("duration")
+    closed_chain = bool(getattr(task.model, "n_latent", 0))
+    design = settings.design or t.get("design") or ("trajectory" if limits is not None and not closed_chain else
+                                                    "sweep" if closed_chain and duration is not None else "samples")
+    if design not in ("trajectory", "samples", "sweep"):
+        raise ProblemError(f"{task.path}: [experiment] design '{design}' unknown; valid: trajectory, samples, sweep")
+    if design == "sweep":
+        if task.synthetic is None or not task.synthetic.sweep:
+            raise ProblemError(f"{task.path}: a sweep design needs [data.synthetic] with [[data.synthetic.sweep]] "
+                               f"inputs (the sweep to improve)")
+        duration = task.synthetic.duration if duration is None else duration
+        from exo_opt.config import parse_quantity
+
+        duration = parse_quantity(duration, "s", "duration")
+        if not duration > 0:
+            raise ProblemError(f"{task.path}: the sweep duration must be > 0 s, got {duration:g} s")
     if design == "trajectory" and limits is None:
         raise ProblemError(f"{task.path}: a trajectory design needs limits ([experiment.limits] or --limits)")
-    duration = settings.duration if settings.duration is not None else t.get("duration")
     if design == "trajectory" and duration is None:
         duration = limits.duration_max
         if not np.isfinite(duration):
@@ -277,8 +313,16 @@ def resolve_settings(task, settings: ExperimentSettings) -> ExperimentSettings:
     return ExperimentSettings(criteria.check(settings.criterion or t.get("criterion", "d")),
                               None if duration is None else float(duration),
                               settings.samples if settings.samples is not None else t.get("samples"),
-                              design, limits, int(settings.harmonics or t.get("harmonics", 5)),
+                              design, limits, _harmonics(settings.harmonics or t.get("harmonics"), design),
                               settings.targets or t.get("targets"), int(robust), int(rseed))
+
+
+def _harmonics(h, design: str) -> int | None:
+    if h is None:
+        return None if design == "sweep" else 5
+    if isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1:
+        raise ProblemError(f"[experiment] harmonics must be an integer >= 1, got {h!r}")
+    return int(h)
 
 
 def _targets(problem, names: list[str] | None):
@@ -330,7 +374,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
         raise ProblemError(f"{task.path}: the target criterion needs validation channels (use = \"validate\")")
     cost_def = float(criteria.cost(s.criterion, I_def, T, n_t))
     columns = [inp.column for inp in problem.inputs]
-    baseline, rows = {}, None
+    baseline, rows, sweep_block = {}, None, {}
     # robust (pseudo-Bayesian) design: the same information at prior draws θ_j
     draws = prior_draws(problem, s.robust, s.robust_seed) if s.robust else None
     fishers = [FisherModel(problem, task.model, theta=th) for th in draws] if s.robust else []
@@ -369,6 +413,39 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
         t_out = problem.data.columns[tcol][rows] if tcol else rows.astype(float)
         U_out = U_def[:, rows]
         solver = {"method": sel.method, "time_s": t_design}
+    elif s.design == "sweep":
+        t0 = time.perf_counter()
+        syn = task.synthetic
+        sw = design_sweep(fisher, list(syn.sweep), s.duration, syn.rate, n, s.criterion, harmonics=s.harmonics,
+                          T=Ts if s.robust else T, n_target=1 if s.robust else n_t, thetas=draws,
+                          speed_max=(s.limits.speed_max if s.limits is not None and np.isfinite(s.limits.speed_max)
+                                     else None))
+        t_design = time.perf_counter() - t0
+        pool = fisher.pool(sw.U)
+        if not pool.ok.all():
+            raise ProblemError(f"{task.path}: the designed sweep leaves the model's valid region at "
+                               f"{int((~pool.ok).sum())} sample(s)")
+        I_des = fisher.information(pool, np.full(len(sw.t), min(n, len(sw.t)) / len(sw.t)))
+        t_out, U_out = sw.t, sw.U
+        H = sw.path.a.shape[1]
+        solver = {"method": f"IPOPT, multi-sine sweep on {H} harmonics of 1/T, loops closed at every pose "
+                            f"(simultaneous), exact gradients, limited-memory Hessian",
+                  "time_s": t_design, "iterations": sw.iterations, "status": sw.status, "success": sw.success,
+                  "criterion_start": sw.cost_start, "passes": sw.passes}
+        sys_ = task.model.system
+        idx = [sys_.index(nm) for nm in task.model.inputs]
+        s.limits = Limits(tuple(float(sys_.lower[i]) for i in idx), tuple(float(sys_.upper[i]) for i in idx),
+                          float(np.max(sw.speed_max)) if np.all(np.isfinite(sw.speed_max)) else np.inf,
+                          float(s.duration), float(syn.rate))
+        sweep_block = {"duration": float(s.duration), "rate": float(syn.rate), "harmonics": int(H),
+                       "inputs": sw.sweep,
+                       "speed_max": dict(zip(task.model.inputs, map(float, sw.speed_max))),
+                       "reach_margin": sw.reach_margin, "limit_margin": sw.limit_margin,
+                       "closure": {"rows": int(len(sw.t)), "closed": int(pool.ok.sum()),
+                                   "what": "samples of the designed sweep whose loops close with every joint inside "
+                                           "its range at the nominal geometry (the model's numeric closure)"},
+                       "what": "u_i(t) = center + sum_h amplitude_h sin(2 pi frequency_h t + phase_h); "
+                               "[data.synthetic] sweep_file = sweep.toml records it"}
     else:
         if s.samples is not None and n < 1:
             raise ProblemError("sample count must be >= 1")
@@ -423,5 +500,6 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     return ExperimentDesign(task.name, s.design, s.criterion, n, columns, np.asarray(t_out, float), U_out,
                             list(p.free_names), problem.theta_nominal[p.free], se(I_def), se(I_des), cost_def,
                             cost_des, tgt(I_def) if targets else {}, tgt(I_des) if targets else {}, tunits,
-                            solver, baseline, rows, s.limits if s.design == "trajectory" else None,
-                            {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust)
+                            solver, baseline, rows, s.limits if s.design in ("trajectory", "sweep") else None,
+                            {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust,
+                            sweep_block)

@@ -104,7 +104,8 @@ def record_and_calibrate(task, theta: np.ndarray, path: PathInput, noise: dict[s
 
 def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
                       validation_decimate: int = 10, progress=None) -> dict:
-    """Synthetic problem files: ``runs`` recordings of the problem's sweep on its truth, each
+    """Synthetic problem files: ``runs`` recordings of the problem's sweep (its ``sweep_file``
+    when given) on its truth, each
     with fresh sensor noise (the noise-free closure is computed once; the noise of
     ``[data.synthetic] noise`` is drawn per run), calibrated from truth + N(0, σ_p²) with that
     start as prior mean (Yun's protocol) on ``rows`` (None: the problem's own selection, drawn
@@ -121,7 +122,7 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
     noise = dict(syn.noise)
     theta = task._theta_with(syn.truth)
     rng0 = np.random.default_rng(syn.seed + seed)
-    clean = simulate(task.model, theta, task._sweep(), {}, rng0)
+    clean = simulate(task.model, theta, task._fit_sweep(), {}, rng0)
     clean_v = simulate(task.model, theta, task._sweep(vsyn.duration if vsyn else None), {}, rng0,
                        phase_shift=vsyn.phase_shift if vsyn else 1.0)
     clean_v = clean_v.rows(np.arange(0, clean_v.n, validation_decimate))
