@@ -14,6 +14,12 @@ designed rows and on random rows; estimates' spread against the predicted standa
     python examples/experiment_design_study.py arm --geometries 10 --data DEV.csv --robust 8 --samples problem
     python examples/experiment_design_study.py finger --runs 100
     python examples/experiment_design_study.py arm-bound --offsets 0 2 5 10 --data DEV.csv
+    python examples/experiment_design_study.py finger-sweep --runs 100 --duration 40
+
+finger-sweep: design the sweep itself (exo-opt design-experiment --duration 40s: a multi-sine
+whose every sample closes inside the joint ranges), then the Yun Monte Carlo (fresh noise and
+ruler guess each run, 50 random samples) on the problem's own sweep and on the designed one;
+median validation RMS, the runs' spread against the predicted standard errors.
 
 arm-bound: how narrow can the elbow l0 intervals get at all? At geometries whose only change
 from the nominal is the elbow-plane offset s = P_E.y + P_F.y − P_U.y (set through P_F.y), the
@@ -165,9 +171,65 @@ def finger(runs: int = 100, criterion: str = "d", seed: int = 0, rows=("designed
     return out
 
 
+def _spread(x: np.ndarray) -> np.ndarray:
+    """1.4826 × median absolute deviation per column (a standard deviation robust to outliers)."""
+    return 1.4826 * np.median(np.abs(x - np.median(x, axis=0)), axis=0)
+
+
+def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", seed: int = 0,
+                 robust: int = 0) -> dict:
+    """Finger sweep study (module docstring): default vs designed sweep, same Monte Carlo."""
+    import dataclasses
+    import sys
+
+    from exo_opt.experiment.design import ExperimentSettings, design_experiment
+    from exo_opt.experiment.fisher import FisherModel
+    from exo_opt.experiment.study import monte_carlo_noise
+    from exo_opt.problems import load_problem
+
+    task = load_problem(ROOT / "problems" / "finger_calibration.toml")
+    design = design_experiment(task, ExperimentSettings(criterion=criterion, design="sweep", duration=duration,
+                                                        robust=robust))
+    sw = design.sweep
+    designed = dataclasses.replace(task, synthetic=dataclasses.replace(
+        task.synthetic, recorded=(sw["duration"], sw["rate"], tuple(sw["inputs"]))))
+    out = {"design_time_s": design.solver["total_time_s"], "ipopt": design.solver["status"],
+           "criterion": {"default": design.cost_default, "designed": design.cost_designed},
+           "closure": sw["closure"]}
+    pb0 = task.problem(None, 0)
+    nominal = pb0.residual_rms(pb0.theta_nominal, pb0.validation_data, pb0.validation_channels)
+    out["nominal_validation_rms_deg"] = dict(zip([c.column for c in pb0.validation_channels],
+                                                 np.degrees(nominal).round(3).tolist()))
+    for name, tk in (("default", task), ("designed", designed)):
+        pb = tk.problem(None, 0)
+        fm = FisherModel(pb, task.model, theta=pb.theta_truth)
+        pool = fm.pool(pb.input_matrix(pb.data))
+        n = pb.selection.n_selected(pb.data.n)
+        I = fm.information(pool, np.full(pool.B.shape[0], n / pool.B.shape[0]) * pool.ok)
+        pred = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
+        mc = monte_carlo_noise(tk, None, runs, seed, progress=lambda r, e, v, v0: print(
+            name, r, " ".join(f"{x:.6g}" for x in np.degrees(v)), file=sys.stderr, flush=True))
+        val = np.degrees(mc["validation_rms"])
+        val0 = np.degrees(mc["validation_rms_start"])
+        spread = _spread(mc["estimates"])
+        med = np.median(val, axis=0)
+        out[name] = {"recorded_rows": int(pb.data.n),
+                     "median_validation_rms_deg": dict(zip(mc["channels"], med.round(3).tolist())),
+                     "worse_than_nominal_in_median": dict(zip(mc["channels"], (med > np.degrees(nominal)).tolist())),
+                     "median_validation_rms_at_start_deg": dict(zip(mc["channels"],
+                                                                    np.median(val0, axis=0).round(3).tolist())),
+                     "worse_than_start_fraction": dict(zip(mc["channels"], (val > val0).mean(axis=0).round(3).tolist())),
+                     "success_rate": float(mc["success"].mean()),
+                     "spread_mm": dict(zip(mc["names"], (spread * 1e3).round(4).tolist())),
+                     "predicted_se_mm": dict(zip(mc["names"], (pred * 1e3).round(4).tolist())),
+                     "spread_over_predicted": dict(zip(mc["names"], (spread / pred).round(3).tolist()))}
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("which", choices=["arm", "finger", "arm-bound"])
+    ap.add_argument("which", choices=["arm", "finger", "arm-bound", "finger-sweep"])
+    ap.add_argument("--duration", type=float, default=40.0, help="finger-sweep: designed sweep duration [s]")
     ap.add_argument("--offsets", nargs="+", type=float, default=[0.0, 2.0, 5.0, 10.0],
                     help="arm-bound: elbow-plane offsets s [mm]")
     ap.add_argument("--geometries", type=int, default=10)
@@ -181,6 +243,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.which == "arm-bound":
         out = arm_bound(a.offsets, a.data)
+    elif a.which == "finger-sweep":
+        out = finger_sweep(a.runs, a.duration, a.criterion, robust=a.robust)
     elif a.which == "arm":
         out = arm(a.geometries, a.data, a.samples, design_settings={"robust": a.robust, "criterion": a.criterion})
     else:
