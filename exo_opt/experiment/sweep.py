@@ -142,11 +142,13 @@ class _Reach:
         return np.array(self.pose.map(m)(ca.repmat(ca.DM(theta), 1, m), U, Z)[2]).ravel() / self.ref
 
 
-def check_poses(full, reach: _Reach, theta, U, margin: dict, delta: float) -> tuple[np.ndarray, np.ndarray]:
+def check_poses(full, reach: _Reach, theta, U, margin: dict, delta: float,
+                robust: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(ok, Z) for the poses U: the model's numeric closure at θ (continuation from pose to
     pose, as the simulator closes a recording) succeeds, every coordinate lies inside its
-    joint limits less ``margin`` and det G_z / det G_z,ref ≥ δ; Z the closed dependent coordinates."""
-    Q, ok = full.close(theta, U)
+    joint limits less ``margin`` and det G_z / det G_z,ref ≥ δ; Z the closed dependent coordinates.
+    ``robust=False``: continuation only, no Pinocchio fallback (fails fast outside the workspace)."""
+    Q, ok = full.close(theta, U, robust=robust)
     lo, hi = _limits(full.system, margin)
     Qn = np.where(ok[:, None], Q, full.system.q_reference)
     inside = np.all((Qn >= lo - 1e-9) & (Qn <= hi + 1e-9), axis=1)
@@ -228,7 +230,8 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
     H = int(harmonics or harmonics_for(base, duration))
     G = int(quadrature or max(120, 8 * H))
     th0 = fisher.theta
-    thetas = np.atleast_2d(th0 if thetas is None else np.asarray(thetas, float))
+    local = thetas is None
+    thetas = np.atleast_2d(th0 if local else np.asarray(thetas, float))
     Ts = list(T) if isinstance(T, (list, tuple)) else [T] * len(thetas)
     reach = _Reach(full, th0)
     t_rows = np.arange(int(round(duration * rate))) / rate
@@ -248,11 +251,14 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
 
     # a feasible start: the problem's sweep shrunk about its centres
     start = _start(base, names, duration, H)
-    for _ in range(40):
-        ok = check_poses(full, reach, th0, start(t_rows), margin, reach_margin)[0].all()
+    centre = start.c[:, None]
+    if not check_poses(full, reach, th0, centre, margin, reach_margin)[0].all():
+        raise ProblemError(f"{problem.name}: the centre of the problem's sweep ({', '.join(f'{n} = {v:.3g}' for n, v in zip(names, start.c))} "
+                           f"SI) does not close inside the joint ranges with the reach margin; no feasible sweep")
+    for _ in range(25):
+        ok = check_poses(full, reach, th0, start(t_rows), margin, reach_margin, robust=False)[0].all()
         ok = ok and np.all(np.abs(start.speed(t_rows)) <= vmax[:, None])
-        ok = ok and all(check_poses(full, reach, th, start(tg), {}, 0.0)[0].all() for th in thetas[1:]) \
-            if len(thetas) > 1 else ok
+        ok = ok and (local or all(full.close(th, start(tg), robust=False)[1].all() for th in thetas))
         if ok:
             break
         start = FourierPath(start.c, 0.85 * start.a, 0.85 * start.b, duration)
@@ -296,7 +302,7 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
             lbg.extend(np.broadcast_to(lb, (n_e,)).tolist())
             ubg.extend(np.broadcast_to(ub, (n_e,)).tolist())
 
-        def closed(theta, times, tag, limits_margin, delta):
+        def closed(theta, times, tag, limits_margin: dict | None, delta: float):
             """Poses u at ``times`` (variables, = C Φ(t)) with latent z tied by the loops at θ,
             inside the limits and the reach; the speed limit at the same times."""
             m = len(times)
@@ -309,18 +315,20 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
             lbw.extend([-np.inf] * ((len(names) + reach.nz) * m))
             ubw.extend([np.inf] * ((len(names) + reach.nz) * m))
             R, Q, D = reach.pose.map(m)(ca.repmat(ca.DM(theta), 1, m), U_sym, Z)
-            l_, h_ = _limits(system, limits_margin)
             constrain(U_sym - C @ ca.DM(Phi.T), 0.0, 0.0)
             constrain(R, 0.0, 0.0)
-            constrain(Q, np.tile(l_, m), np.tile(h_, m))
+            if limits_margin is not None:
+                l_, h_ = _limits(system, limits_margin)
+                constrain(Q, np.tile(l_, m), np.tile(h_, m))
             constrain(sign * D / abs(reach.ref), delta, np.inf)
             constrain(C @ ca.DM(dPhi.T), -np.tile(SPEED_SAFETY * vmax, m), np.tile(SPEED_SAFETY * vmax, m))
             return U_sym, Z
 
         cost = 0
         for j, (th, Tj) in enumerate(zip(thetas, Ts)):
-            at0 = j == 0
-            Uq, Zq = closed(th, tg, f"q{j}", margin if at0 else {}, reach_margin if at0 else 0.0)
+            # local: the quadrature poses carry every constraint; robust: they must close at
+            # each draw (same assembly mode), the ranges and the reach are imposed at θ₀ below
+            Uq, Zq = closed(th, tg, f"q{j}", margin if local else None, reach_margin if local else 0.0)
             x_lin = ca.DM((th[pp.free] - pp.nominal[pp.free]) / pp.scale)
             Msum = ca.sum2(info_fun.map(G)(ca.repmat(x_lin, 1, G), Uq, Zq))
             I = ca.DM(fisher.prior) + (n_samples / G) * ca.reshape(Msum, n_p, n_p)
@@ -329,7 +337,7 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
         # between them), then the times of samples that failed the check of a former pass
         tc = np.concatenate([tg[:-1, None] + np.arange(1, between + 1)[None, :] * (tg[1] - tg[0]) / (between + 1)
                              ]).ravel() if between else np.zeros(0)
-        tc = np.concatenate([tc, extra_t])
+        tc = np.concatenate([tc, extra_t] + ([] if local else [tg]))
         if tc.size:
             closed(th0, tc, "extra", margin, reach_margin)
         wv = ca.vertcat(*w)
