@@ -202,11 +202,16 @@ def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", 
                                                  np.degrees(nominal).round(3).tolist()))
     for name, tk in (("default", task), ("designed", designed)):
         pb = tk.problem(None, 0)
-        fm = FisherModel(pb, task.model, theta=pb.theta_truth)
-        pool = fm.pool(pb.input_matrix(pb.data))
         n = pb.selection.n_selected(pb.data.n)
-        I = fm.information(pool, np.full(pool.B.shape[0], n / pool.B.shape[0]) * pool.ok)
-        pred = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
+        preds = {}
+        for at, th in (("truth", pb.theta_truth), ("nominal", pb.theta_nominal)):
+            # expected information of n random rows of the recording, linearized at the true
+            # geometry (what the Monte Carlo spread should match) and at the nominal one (design time)
+            fm = FisherModel(pb, task.model, theta=th)
+            pool = fm.pool(pb.input_matrix(pb.data))
+            I = fm.information(pool, np.full(pool.B.shape[0], n / pool.B.shape[0]) * pool.ok)
+            preds[at] = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
+        pred = preds["truth"]
         mc = monte_carlo_noise(tk, None, runs, seed, progress=lambda r, e, v, v0: print(
             name, r, " ".join(f"{x:.6g}" for x in np.degrees(v)), file=sys.stderr, flush=True))
         val = np.degrees(mc["validation_rms"])
@@ -222,7 +227,10 @@ def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", 
                      "success_rate": float(mc["success"].mean()),
                      "spread_mm": dict(zip(mc["names"], (spread * 1e3).round(4).tolist())),
                      "predicted_se_mm": dict(zip(mc["names"], (pred * 1e3).round(4).tolist())),
-                     "spread_over_predicted": dict(zip(mc["names"], (spread / pred).round(3).tolist()))}
+                     "spread_over_predicted": dict(zip(mc["names"], (spread / pred).round(3).tolist())),
+                     "predicted_se_at_nominal_mm": dict(zip(mc["names"], (preds["nominal"] * 1e3).round(4).tolist())),
+                     "spread_over_predicted_at_nominal": dict(zip(mc["names"],
+                                                                  (spread / preds["nominal"]).round(3).tolist()))}
     return out
 
 
