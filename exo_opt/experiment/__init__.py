@@ -8,6 +8,9 @@
   D-optimal (the FIGAROH-style baseline), relaxed (IPOPT over weights) and exact exchange.
 * :mod:`exo_opt.experiment.trajectory` — smooth Fourier joint paths optimized by IPOPT under
   joint ranges, a speed limit and a duration.
+* :mod:`exo_opt.experiment.sweep` — closed chains: the multi-sine sweep of a synthetic
+  recording optimized by IPOPT with the loops closed at every pose (simultaneous form), inside
+  the joint ranges and away from the loops' reach.
 * :mod:`exo_opt.experiment.design` — the ``design-experiment`` run: design, prediction,
   experiment.json, trajectory.csv and figures.
 """

@@ -32,8 +32,8 @@ Robust (pseudo-Bayesian) design: with linearization points θ_1 … θ_R (prior 
 :func:`~exo_opt.experiment.fisher.prior_draws`) the objective is the mean criterion
 (1/R) Σ_j φ(I(c, a, b; θ_j)), each I_j built as above with B evaluated at θ_j. A direction
 with no information at θ₀ (entering only to second order there) then still shapes the path.
-Models with latent per-sample variables (closed chains) are designed by sample selection
-instead.
+Models with latent per-sample variables (closed chains) are designed by sample selection or
+as a sweep whose every pose closes (:mod:`.sweep`) instead.
 """
 
 from __future__ import annotations
@@ -167,7 +167,7 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     model, problem = fisher.model, fisher.problem
     if model.n_latent or model.n_aux:
         raise ProblemError(f"{problem.name}: trajectory design needs a model without latent or auxiliary "
-                           f"variables; design a sample selection instead (--samples)")
+                           f"variables; design a sample selection (--design samples) or a sweep (--design sweep)")
     names = [s.name for s in problem.inputs]
     limits.check(names, duration)
     n_u, H = len(names), int(harmonics)
