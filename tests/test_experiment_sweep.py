@@ -116,6 +116,10 @@ def test_sweep_design_bad_input_is_one_line(tmp_path, capsys):
                "--samples", "5000"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and "smaller than the 5000 samples" in err[-1]
+    rc = _cli(["design-experiment", str(FINGER), "--out", str(tmp_path / "q"), "--duration", "1s",
+               "--samples", "60"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "has 50 samples, fewer than the 60" in err[0]
     # joint ranges no sweep can satisfy: margins wider than a range
     from exo_opt.errors import ProblemError
     from exo_opt.experiment.fisher import FisherModel

@@ -416,6 +416,10 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     elif s.design == "sweep":
         t0 = time.perf_counter()
         syn = task.synthetic
+        n_rows = int(round(s.duration * syn.rate))
+        if n > n_rows:
+            raise ProblemError(f"{task.path}: a {s.duration:g} s sweep at {syn.rate:g} Hz has {n_rows} samples, "
+                               f"fewer than the {n} the calibration draws from it")
         sw = design_sweep(fisher, list(syn.sweep), s.duration, syn.rate, n, s.criterion, harmonics=s.harmonics,
                           T=Ts if s.robust else T, n_target=1 if s.robust else n_t, thetas=draws,
                           speed_max=(s.limits.speed_max if s.limits is not None and np.isfinite(s.limits.speed_max)
