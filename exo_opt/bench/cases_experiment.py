@@ -14,6 +14,11 @@ accumulated information), measured in the same run.
   the D criterion averaged over 8 prior draws of the geometry (fixed seed); same baseline.
   Target: ≤ 60 s (quick mode: 2 draws, ``…_robust2``, not judged). Info: mean criterion over
   the draws, start → designed.
+* ``experiment_finger_sweep_40s`` — problems/finger_calibration.toml: the 40 s multi-sine sweep
+  (:mod:`exo_opt.experiment.sweep`; loops closed at every pose in one IPOPT NLP, then every
+  sample checked by the numeric closure); baseline: greedy D-optimal choice of the 50 samples
+  from the problem's own sweep. Target: ≤ 60 s. Info: −log det I default → designed, samples
+  that close inside the ranges.
 Each timed call is a whole design (the calibration problem is loaded once).
 """
 
@@ -70,6 +75,42 @@ def _finger():
     return setup
 
 
+def _finger_sweep(duration: float = 40.0):
+    from exo_opt.experiment import criteria, selection
+    from exo_opt.experiment.design import default_weights
+    from exo_opt.experiment.fisher import FisherModel
+    from exo_opt.experiment.sweep import design_sweep
+    from exo_opt.problems import load_problem
+
+    task = load_problem(PROBLEMS / "finger_calibration.toml")
+    pb = task.problem()
+    n = pb.selection.n_selected(pb.data.n)
+    U = pb.input_matrix(pb.data)
+
+    def setup():
+        info = {"samples": n, "duration [s]": duration}
+
+        def run_design():            # the facts come from the timed call
+            fm = FisherModel(pb, task.model)
+            d = design_sweep(fm, list(task.synthetic.sweep), duration, task.synthetic.rate, n, "d")
+            pool = fm.pool(d.U)
+            pd = fm.pool(U)
+            c_def = criteria.cost("d", fm.information(pd, default_weights(pb, pb.data.n) * pd.ok))
+            c_des = criteria.cost("d", fm.information(pool, np.full(len(d.t), n / len(d.t))))
+            info["-log det I default -> designed"] = f"{c_def:.3f} -> {c_des:.3f}"
+            info["samples closing inside the ranges"] = f"{int(pool.ok.sum())} of {len(d.t)}"
+            info["IPOPT passes / status"] = f"{d.passes} / {d.status}"
+
+        def run_greedy():
+            fm = FisherModel(pb, task.model)
+            pool = fm.pool(U)
+            selection.greedy(pool.M, fm.prior, n, "d", pool.ok)
+
+        return run_design, run_greedy, info
+
+    return setup
+
+
 def _cable_arm(data: Path, robust: int = 0):
     from exo_opt.experiment import selection
     from exo_opt.experiment.design import ExperimentSettings, resolve_settings
@@ -119,7 +160,10 @@ def _cable_arm(data: Path, robust: int = 0):
 def cases(quick: bool) -> list[BenchCase]:
     out = [BenchCase("experiment_finger_samples_50", "greedy D-optimal selection (FIGAROH-style), same information",
                      _finger(), repeats=1 if quick else 3, goal=Goal(max_s=10.0),
-                     warmup=not quick)]   # quick: each design runs once (facts from the timed calls)
+                     warmup=not quick),   # quick: each design runs once (facts from the timed calls)
+           BenchCase("experiment_finger_sweep_40s",
+                     "greedy D-optimal selection of 50 samples from the problem's own sweep (FIGAROH-style)",
+                     _finger_sweep(), repeats=1, goal=Goal(max_s=60.0), warmup=False)]
     data = development_recording("cable_arm/arm_dev.csv") or bundled("recordings/cable_arm_bench.csv")
     if data.exists():
         out.append(BenchCase("experiment_cable_arm_trajectory_60s",
