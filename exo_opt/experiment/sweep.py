@@ -64,9 +64,9 @@ REACH_MARGIN = 0.25
 LIMIT_MARGIN = {"revolute": 0.02, "prismatic": 5e-4}
 
 
-def path_to_sweep(path: FourierPath, names: list[str], tol: float = 1e-7) -> list[dict]:
+def path_to_sweep(path: FourierPath, names: list[str], tol: float = 0.0) -> list[dict]:
     """The path as ``[[data.synthetic.sweep]]`` tables: per input ``center`` and lists of
-    ``amplitude`` [SI], ``frequency`` [Hz], ``phase`` [rad] (components below ``tol`` dropped)."""
+    ``amplitude`` [SI], ``frequency`` [Hz], ``phase`` [rad] (components of amplitude ≤ ``tol`` dropped)."""
     out = []
     for i, nm in enumerate(names):
         A = np.hypot(path.a[i], path.b[i])
