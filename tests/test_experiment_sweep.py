@@ -136,3 +136,24 @@ def test_sweep_design_bad_input_is_one_line(tmp_path, capsys):
     base[0]["center"] = 1.2
     with pytest.raises(ProblemError, match="no feasible sweep"):
         design_sweep(fm, base, 10.0, 50.0, 50)
+
+
+def test_finger_sweep_study_example_runs():
+    """examples/experiment_design_study.py finger-sweep is a fixture: a 10 s design and two
+    Monte Carlo runs on each sweep."""
+    import importlib.util
+
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("study", ROOT / "examples" / "experiment_design_study.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = mod.finger_sweep(runs=2, duration=10.0)
+    assert out["criterion"]["designed"] < out["criterion"]["default"]
+    assert out["closure"]["closed"] == out["closure"]["rows"] == 500
+    for k in ("default", "designed"):
+        d = out[k]
+        assert d["success_rate"] == 1.0 and set(d["median_validation_rms_deg"]) == {"mcp", "pip"}
+        assert 0.0 < d["median_validation_rms_deg"]["mcp"] < 10.0
+        assert set(d["spread_over_predicted"]) == {"x_A", "y_A", "l_CD", "l_AH", "l_FG", "l_GH"}
+    assert out["designed"]["recorded_rows"] > 0.9 * 500
