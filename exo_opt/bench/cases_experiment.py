@@ -75,7 +75,7 @@ def _finger():
     return setup
 
 
-def _finger_sweep(duration: float = 40.0):
+def _finger_sweep(duration: float = 40.0, max_iter: int = 120):
     from exo_opt.experiment import criteria, selection
     from exo_opt.experiment.design import default_weights
     from exo_opt.experiment.fisher import FisherModel
@@ -92,7 +92,7 @@ def _finger_sweep(duration: float = 40.0):
 
         def run_design():            # the facts come from the timed call
             fm = FisherModel(pb, task.model)
-            d = design_sweep(fm, list(task.synthetic.sweep), duration, task.synthetic.rate, n, "d")
+            d = design_sweep(fm, list(task.synthetic.sweep), duration, task.synthetic.rate, n, "d", max_iter=max_iter)
             pool = fm.pool(d.U)
             pd = fm.pool(U)
             c_def = criteria.cost("d", fm.information(pd, default_weights(pb, pb.data.n) * pd.ok))
@@ -157,13 +157,21 @@ def _cable_arm(data: Path, robust: int = 0):
     return setup
 
 
+#: duration [s] and IPOPT iterations of the sweep design in quick mode (the full bench: 40 s, 120)
+QUICK_SWEEP_S = 10.0
+QUICK_SWEEP_ITERATIONS = 30
+
+
 def cases(quick: bool) -> list[BenchCase]:
     out = [BenchCase("experiment_finger_samples_50", "greedy D-optimal selection (FIGAROH-style), same information",
                      _finger(), repeats=1 if quick else 3, goal=Goal(max_s=10.0),
                      warmup=not quick),   # quick: each design runs once (facts from the timed calls)
            BenchCase("experiment_finger_sweep_40s",
                      "greedy D-optimal selection of 50 samples from the problem's own sweep (FIGAROH-style)",
-                     _finger_sweep(), repeats=1, goal=Goal(max_s=60.0), warmup=False)]
+                     _finger_sweep(*((QUICK_SWEEP_S, QUICK_SWEEP_ITERATIONS) if quick else (40.0, 120))),
+                     repeats=1, goal=None if quick else Goal(max_s=60.0), warmup=False,
+                     target="≤ 60 s" + (f" — not judged in quick mode (a {QUICK_SWEEP_S:g} s sweep, IPOPT stopped at "
+                                        f"{QUICK_SWEEP_ITERATIONS} iterations)" if quick else ""))]
     data = development_recording("cable_arm/arm_dev.csv") or bundled("recordings/cable_arm_bench.csv")
     if data.exists():
         out.append(BenchCase("experiment_cable_arm_trajectory_60s",
