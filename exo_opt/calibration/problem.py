@@ -303,9 +303,16 @@ class CalibrationProblem:
                 raise ProblemError(f"{self.name}: solver method 'lm' needs a problem without constraints or latent "
                                    "variables; valid for this one: ipopt")
             J = ca.jacobian(r_data, x)
-            lm = {"r": ca.Function("calib_lm_r", [x, par], [r_data]),
-                  "rj": ca.Function("calib_lm_rj", [x, par], [r_data, J]),
-                  "prior": pw}
+            rf = ca.Function("calib_lm_r", [x, par], [r_data])
+            rj = ca.Function("calib_lm_rj", [x, par], [r_data, J])
+            # the Gauss-Newton terms (½‖r‖², Jᵀr, JᵀJ) and the cost reduced inside CasADi: only
+            # n_θ² numbers come back to numpy per iteration, not the n_r × n_θ Jacobian
+            xm, pm = ca.MX.sym("x", p.n_free), ca.MX.sym("p", par.numel())
+            rm, Jm = rj(xm, pm)
+            gn = ca.Function("calib_lm_gn", [xm, pm], [0.5 * ca.dot(rm, rm), ca.mtimes(Jm.T, rm), ca.mtimes(Jm.T, Jm)])
+            rc = rf(xm, pm)
+            cost = ca.Function("calib_lm_cost", [xm, pm], [0.5 * ca.dot(rc, rc)])
+            lm = {"rj": rj, "gn": gn, "cost": cost, "prior": pw}
             self._nlp = {"solver": None, "lm": lm, "lbx": lbx, "ubx": ubx, "ng": 0, "N": N, "rows": rows, "nz": 0,
                          "projected": None, "jac_builder": jac}
             return
@@ -482,16 +489,17 @@ class CalibrationProblem:
         pw = lm["prior"]
         P2 = pw ** 2
 
+        par_dm = ca.DM(par)                # converted once per solve, not per evaluation
+
         def terms(xv):
-            r, J = lm["rj"](xv, par)
-            r, J = np.asarray(r, float).ravel(), np.asarray(J, float)
+            c, g, H = lm["gn"](xv, par_dm)
             rp = pw * (xv - mu)
-            return (0.5 * float(r @ r) + 0.5 * float(rp @ rp), J.T @ r + pw * rp, J.T @ J + np.diag(P2))
+            return (float(c) + 0.5 * float(rp @ rp), np.asarray(g, float).ravel() + pw * rp,
+                    np.asarray(H, float) + np.diag(P2))
 
         def cost_at(xv):
-            r = np.asarray(lm["r"](xv, par), float).ravel()
             rp = pw * (xv - mu)
-            return 0.5 * float(r @ r) + 0.5 * float(rp @ rp)
+            return float(lm["cost"](xv, par_dm)) + 0.5 * float(rp @ rp)
 
         tol = self.settings.tol
         xs, cost, it, converged, reason, _ = bounded_gauss_newton(
