@@ -88,3 +88,30 @@ def test_two_recordings_decide_what_one_cannot(plant, tmp_path):
     assert rc == 0
     out = json.loads((tmp_path / "out" / "diagnosis.json").read_text())
     assert [e["name"] for e in out["effects"]] == ["time_delay"]
+
+
+def test_the_wrapper_counts_noise_as_the_inner_plant_does():
+    """The experiments wrapper keeps the inner plant's noise model: its residual spacing,
+    known channel noise, correlation length and effective-sample count (a low-passed channel
+    must not be counted as white because it was recorded in two files)."""
+    from exo_opt.diagnosis.multi import ExperimentsPlant
+    from exo_opt.diagnosis.plant import Plant
+    from exo_opt.signals.recording import Recording
+
+    class Filtered(Plant):
+        channels = ["y"]
+        residual_spacing = 4.0
+        channel_noise = {"y": 0.1}
+
+        def correlation_samples(self, rec):
+            return 7
+
+        def effective_samples(self, rec, residual, decimate=1):
+            return len(residual) / (self.residual_spacing * decimate)
+
+    inner = Filtered()
+    wrapped = ExperimentsPlant(inner, [0, 50])
+    rec = Recording({"t": np.arange(100) * 0.01, "y": np.zeros(100)}, "two experiments")
+    assert wrapped.residual_spacing == 4.0 and wrapped.channel_noise == {"y": 0.1}
+    assert wrapped.correlation_samples(rec) == 7
+    assert wrapped.effective_samples(rec, np.ones(100), 2) == 12.5

@@ -82,6 +82,14 @@ class ExperimentsPlant(Plant):
     signal_labels = property(lambda self: self.inner.signal_labels)
     input_units = property(lambda self: self.inner.input_units)
     unmeasured_noise = property(lambda self: getattr(self.inner, "unmeasured_noise", None))
+    residual_spacing = property(lambda self: self.inner.residual_spacing)
+    channel_noise = property(lambda self: self.inner.channel_noise)
+
+    def correlation_samples(self, rec):
+        return self.inner.correlation_samples(rec)
+
+    def effective_samples(self, rec, residual, decimate=1):
+        return self.inner.effective_samples(rec, residual, decimate)
 
     @property
     def candidates(self):
