@@ -157,18 +157,24 @@ def finger(runs: int = 100, criterion: str = "d", seed: int = 0, rows=("designed
         else:
             I = fm.prior + pool.M[rows].sum(axis=0)
         pred = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
-        out[name] = {"median_validation_rms_deg": dict(zip(mc["channels"], np.median(val, axis=0).round(3).tolist())),
-                     "median_validation_rms_at_start_deg": dict(zip(mc["channels"],
-                                                                    np.median(val0, axis=0).round(3).tolist())),
-                     "worse_than_start_fraction": dict(zip(mc["channels"], (val > val0).mean(axis=0).round(3).tolist())),
-                     "success_rate": float(mc["success"].mean()),
-                     "spread_mm": dict(zip(mc["names"], (spread * 1e3).round(4).tolist())),
-                     "predicted_se_mm": dict(zip(mc["names"], (pred * 1e3).round(4).tolist())),
-                     "spread_over_predicted": dict(zip(mc["names"], (spread / pred).round(3).tolist()))}
+        out[name] = _monte_carlo_summary(mc, val, val0, spread, pred)
     nominal = pb.residual_rms(pb.theta_nominal, pb.validation_data, pb.validation_channels)
     out["nominal_validation_rms_deg"] = dict(zip([c.column for c in pb.validation_channels],
                                                  np.degrees(nominal).round(3).tolist()))
     return out
+
+
+def _monte_carlo_summary(mc: dict, val: np.ndarray, val0: np.ndarray, spread: np.ndarray, pred: np.ndarray) -> dict:
+    """Medians of the validation RMS [deg] after and at the start, the share of fits worse
+    than their start, the success rate, and the estimates' spread against the predicted
+    standard errors [mm] of one Monte Carlo (``monte_carlo_noise``)."""
+    return {"median_validation_rms_deg": dict(zip(mc["channels"], np.median(val, axis=0).round(3).tolist())),
+            "median_validation_rms_at_start_deg": dict(zip(mc["channels"], np.median(val0, axis=0).round(3).tolist())),
+            "worse_than_start_fraction": dict(zip(mc["channels"], (val > val0).mean(axis=0).round(3).tolist())),
+            "success_rate": float(mc["success"].mean()),
+            "spread_mm": dict(zip(mc["names"], (spread * 1e3).round(4).tolist())),
+            "predicted_se_mm": dict(zip(mc["names"], (pred * 1e3).round(4).tolist())),
+            "spread_over_predicted": dict(zip(mc["names"], (spread / pred).round(3).tolist()))}
 
 
 def _spread(x: np.ndarray) -> np.ndarray:
@@ -219,15 +225,8 @@ def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", 
         spread = _spread(mc["estimates"])
         med = np.median(val, axis=0)
         out[name] = {"recorded_rows": int(pb.data.n),
-                     "median_validation_rms_deg": dict(zip(mc["channels"], med.round(3).tolist())),
                      "worse_than_nominal_in_median": dict(zip(mc["channels"], (med > np.degrees(nominal)).tolist())),
-                     "median_validation_rms_at_start_deg": dict(zip(mc["channels"],
-                                                                    np.median(val0, axis=0).round(3).tolist())),
-                     "worse_than_start_fraction": dict(zip(mc["channels"], (val > val0).mean(axis=0).round(3).tolist())),
-                     "success_rate": float(mc["success"].mean()),
-                     "spread_mm": dict(zip(mc["names"], (spread * 1e3).round(4).tolist())),
-                     "predicted_se_mm": dict(zip(mc["names"], (pred * 1e3).round(4).tolist())),
-                     "spread_over_predicted": dict(zip(mc["names"], (spread / pred).round(3).tolist())),
+                     **_monte_carlo_summary(mc, val, val0, spread, pred),
                      "predicted_se_at_nominal_mm": dict(zip(mc["names"], (preds["nominal"] * 1e3).round(4).tolist())),
                      "spread_over_predicted_at_nominal": dict(zip(mc["names"],
                                                                   (spread / preds["nominal"]).round(3).tolist()))}

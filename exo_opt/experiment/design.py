@@ -352,6 +352,18 @@ def default_weights(problem, n_rows: int) -> np.ndarray:
     return w
 
 
+def _path_information(task, fisher, U: np.ndarray, n: int, what: str):
+    """(pool, I) of a designed continuous recording U (n_u × N): every sample must be inside
+    the model's valid region (else a one-line ProblemError naming how many are not), and I is
+    the expected information of n of its N samples drawn at random, P + (n/N) Σ_k B_kᵀB_k."""
+    pool = fisher.pool(U)
+    if not pool.ok.all():
+        raise ProblemError(f"{task.path}: the designed {what} leaves the model's valid region at "
+                           f"{int((~pool.ok).sum())} sample(s)")
+    N = U.shape[1]
+    return pool, fisher.information(pool, np.full(N, min(n, N) / N))
+
+
 def design_experiment(task, settings: ExperimentSettings | None = None, data: Path | None = None,
                       seed: int = 0) -> ExperimentDesign:
     """Design the experiment of a loaded calibration problem file (module docstring)."""
@@ -425,11 +437,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                           speed_max=(s.limits.speed_max if s.limits is not None and np.isfinite(s.limits.speed_max)
                                      else None))
         t_design = time.perf_counter() - t0
-        pool = fisher.pool(sw.U)
-        if not pool.ok.all():
-            raise ProblemError(f"{task.path}: the designed sweep leaves the model's valid region at "
-                               f"{int((~pool.ok).sum())} sample(s)")
-        I_des = fisher.information(pool, np.full(len(sw.t), min(n, len(sw.t)) / len(sw.t)))
+        pool, I_des = _path_information(task, fisher, sw.U, n, "sweep")
         t_out, U_out = sw.t, sw.U
         H = sw.path.a.shape[1]
         solver = {"method": f"IPOPT, multi-sine sweep on {H} harmonics of 1/T, loops closed at every pose "
@@ -458,11 +466,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                                  T=Ts if s.robust else T, n_target=1 if s.robust else n_t,
                                  thetas=draws)
         t_design = time.perf_counter() - t0
-        pool = fisher.pool(traj.U)
-        if not pool.ok.all():
-            raise ProblemError(f"{task.path}: the designed path leaves the model's valid region at "
-                               f"{int((~pool.ok).sum())} sample(s)")
-        I_des = fisher.information(pool, np.full(len(traj.t), min(n, len(traj.t)) / len(traj.t)))
+        pool, I_des = _path_information(task, fisher, traj.U, n, "path")
         t_out, U_out = traj.t, traj.U
         solver = {"method": f"IPOPT, Fourier path, {s.harmonics} harmonics", "time_s": t_design,
                   "iterations": traj.iterations, "status": traj.status, "success": traj.success,
