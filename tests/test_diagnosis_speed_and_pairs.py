@@ -108,3 +108,58 @@ def test_refit_bound_is_an_upper_bound_and_decides_only_below_the_margin(plant, 
     assert s_big >= s_full * (1 - 1e-6)
     assert s_small == pytest.approx(min(s_big, s_full), rel=1e-9)
     assert s_full > SETTINGS.bic_margin  # a triangle at 1 Hz does separate a delay from a friction band
+
+
+def _fresh_plant():
+    """A plant of its own (no effect models built yet)."""
+    from exo_opt import System
+    from exo_opt.diagnosis import SEAPlant
+
+    from conftest import URDF
+
+    return SEAPlant.from_system(System.from_urdf(URDF / "sea_testbed.urdf"))
+
+
+def test_effect_models_are_built_once_and_reused_across_recordings():
+    # two recordings of one protocol (other noise): a plant that has diagnosed the first sets
+    # up no effect model for the second, and its answer equals a fresh plant's on it
+    from exo_opt.actuators.simulation import Simulator
+    from exo_opt.diagnosis import diagnose
+
+    settings = DiagnosisSettings(fit=FitSettings(fit_samples=600))
+    exc = bench_excitation(12.0)
+    warm = _fresh_plant()
+    simulator = Simulator(warm.model)
+    effs = [fx.create("backlash", c_r=np.radians(2.5), c_l=np.radians(-3.0))]
+    rec_a = hidden_case(simulator, effs, exc, exc.duration, seed=31).recording
+    rec_b = hidden_case(simulator, effs, exc, exc.duration, seed=32).recording
+    first = diagnose(warm, rec_a, settings=settings)
+    again = diagnose(warm, rec_b, settings=settings)
+    alone = diagnose(_fresh_plant(), rec_b, settings=settings)
+    assert first.timings["models_set_up"] > 0 and alone.timings["models_set_up"] > 0
+    assert again.timings["models_set_up"] == 0
+    assert again.effect_names == alone.effect_names == ["backlash"]
+    assert again.final.theta.keys() == alone.final.theta.keys()
+    for k, v in alone.final.theta.items():
+        assert again.final.theta[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+        assert again.final.se[k] == pytest.approx(alone.final.se[k], rel=1e-6), k
+    assert again.final.chi2 == pytest.approx(alone.final.chi2, rel=1e-12)
+    # another length of recording: new models (the data's shape is part of the key)
+    short = hidden_case(simulator, effs, bench_excitation(8.0), 8.0, seed=33).recording
+    assert diagnose(warm, short, settings=settings).timings["models_set_up"] > 0
+
+
+def test_problem_rebinding_rejects_another_model_or_other_channels():
+    from exo_opt.actuators.simulation import Simulator
+    from exo_opt.calibration import Channel
+    from exo_opt.errors import ProblemError
+
+    own = _fresh_plant()
+    exc = bench_excitation(8.0)
+    rec = hidden_case(Simulator(own.model), [], exc, exc.duration, seed=3).recording
+    f = Fitter(own, rec, noise_floor(own, rec), FitSettings(fit_samples=400))
+    pr = f.problem(["backlash"])
+    with pytest.raises(ProblemError, match="parameters differ"):
+        pr.with_data(pr.data, model=f.model(["sensor_offset"]))
+    with pytest.raises(ProblemError, match="outputs and uses"):
+        pr.with_data(pr.data, channels=[Channel("tau", sigma=1.0)])

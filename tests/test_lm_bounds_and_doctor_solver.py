@@ -4,6 +4,7 @@ its Jacobian against finite differences of the exact prediction, and the bad inp
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -97,10 +98,9 @@ def test_engine_weighted_jacobian_matches_finite_differences_of_the_smooth_chain
     model = fitter.model(names)
     sig = np.array([fitter.sigma[c] for c in fitter.plant.channels])[:, None]
 
-    def smooth(v):                                        # the smooth chain evaluated numerically
-        out = model._f(p.full(v))
-        out = out if isinstance(out, (list, tuple)) else [out]
-        return np.vstack([model.weights * np.asarray(o).ravel() for o in out]) / sig
+    def smooth(v):                                        # the weighted smooth chain evaluated numerically
+        Y, _ = model.symbolic(ca.DM(p.full(v)), None, None, None)
+        return np.asarray(ca.DM(Y)) / sig
 
     for i in range(p.n_free):
         h = 1e-7 * max(abs(th[i]), 1e-2)

@@ -267,23 +267,42 @@ class SEAJointModel:
         model.output_units = {"q": "rad", "tau": "N m"}
         return model
 
+    def smooth_inputs(self, t: np.ndarray, phi: np.ndarray, effects: list[Effect],
+                      rows: np.ndarray | None = None, max_delay: float | None = None) -> np.ndarray:
+        """The input matrix U :meth:`smooth_build` reads for a recorded φ(t) [rad] (uniformly
+        sampled) at the samples ``rows`` (default all): the row φ[rows] (1 × n), or with a
+        timing effect among ``effects`` its lag matrix (``lag_count(dt, max_delay)`` × n, row j
+        φ j full-rate samples before each row), so a delay interpolates the full-rate input."""
+        phi = np.asarray(phi, dtype=float)
+        sel = np.arange(phi.size) if rows is None else np.asarray(rows, dtype=int)
+        timing = [e for e in effects if e.stage == "timing"]
+        if not timing:
+            return phi[sel][None, :]
+        dt = float(np.median(np.diff(np.asarray(t, dtype=float))))
+        top = max_delay or max(e.parameters[0].upper for e in timing)
+        return type(timing[0]).lag_matrix(phi, sel, type(timing[0]).lag_count(dt, top))
+
+    def smooth_template(self, effects: list[Effect], dt: float, shape: tuple[int, int], **kw) -> ca.Function:
+        """CasADi SX Function (θ, U) -> (q, τ) of :meth:`smooth_build` with the input matrix U
+        (``shape``, as :meth:`smooth_inputs` makes it for samples every dt [s]) a symbol: the
+        same function serves every recording whose inputs have that shape (the data are its
+        arguments, not constants of the graph)."""
+        build = self.smooth_build(effects, dt, **kw)
+        theta = ca.SX.sym("theta", int(sum(len(e.parameters) for e in effects)))
+        U = ca.SX.sym("U", int(shape[0]), int(shape[1]))
+        Y = build(theta, U)
+        return ca.Function("sea_predict_u", [theta, U], [Y[0, :].T, Y[1, :].T], ["theta", "U"], ["q", "tau"])
+
     def smooth_function(self, t: np.ndarray, phi: np.ndarray, effects: list[Effect],
                         rows: np.ndarray | None = None, **kw) -> ca.Function:
         """CasADi Function θ -> (q, τ) of :meth:`smooth_build` for a recorded input φ(t)
         (uniformly sampled), at the samples ``rows`` (default all; any increasing subset that
         keeps the input's turning points reproduces the play and stick/slip memory, and
-        delays interpolate the full-rate input through its lag matrix)."""
+        delays interpolate the full-rate input through its lag matrix, :meth:`smooth_inputs`)."""
         t = np.asarray(t, dtype=float)
-        phi = np.asarray(phi, dtype=float)
         dt = float(np.median(np.diff(t)))
         build = self.smooth_build(effects, dt, **kw)
-        timing = [e for e in effects if e.stage == "timing"]
-        if timing:
-            top = kw.get("max_delay") or max(e.parameters[0].upper for e in timing)
-            sel = np.arange(phi.size) if rows is None else np.asarray(rows, dtype=int)
-            U = type(timing[0]).lag_matrix(phi, sel, type(timing[0]).lag_count(dt, top))
-        else:
-            U = (phi if rows is None else phi[np.asarray(rows, dtype=int)])[None, :]
+        U = self.smooth_inputs(t, phi, effects, rows, kw.get("max_delay"))
         theta = ca.SX.sym("theta", int(sum(len(e.parameters) for e in effects)))
         Y = build(theta, ca.DM(U))
         return ca.Function("sea_predict", [theta], [Y[0, :].T, Y[1, :].T], ["theta"], ["q", "tau"])

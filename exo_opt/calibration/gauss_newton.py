@@ -142,7 +142,10 @@ def bounded_gauss_newton(terms, cost_at, x0: np.ndarray, lo: np.ndarray, hi: np.
                          max_iter: int = 100) -> tuple[np.ndarray, float, int, bool, str, int]:
     """Levenberg–Marquardt on ½‖r(x)‖² with box bounds lo ≤ x ≤ hi (scaled unknowns x).
 
-    ``terms(x)`` → (½‖r‖², g = Jᵀr, A = JᵀJ); ``cost_at(x)`` → ½‖r‖² alone. Each iteration
+    ``terms(x)`` → (½‖r‖², g = Jᵀr, A = JᵀJ); ``cost_at(x)`` → ½‖r‖² alone, or None: the
+    trial point is evaluated by ``terms`` and its terms are kept when it is accepted (cheaper
+    when ``terms`` costs less than a cost evaluation plus itself, as when both are one call
+    into the same compiled function). Each iteration
     fixes the *active* bounds — x_i at a bound with the gradient pushing outwards
     (x_i ≤ lo_i and g_i > 0, or x_i ≥ hi_i and g_i < 0) — solves
 
@@ -182,20 +185,26 @@ def bounded_gauss_newton(terms, cost_at, x0: np.ndarray, lo: np.ndarray, hi: np.
             break
         # the cost along the step is nearly a parabola: one trial point (cost only) fixes
         # its curvature, and the minimizer of that parabola is tried next
-        c1 = cost_at(x + step)
+        trial = None
+        if cost_at is None:
+            trial = terms(x + step)
+            c1 = trial[0]
+        else:
+            c1 = cost_at(x + step)
         n_res += 1
         kappa = 2.0 * (c1 - cost - gs)
         a_best, c_best = 1.0, c1
         if kappa > 0:
             a_star = float(np.clip(-gs / kappa, 0.05, 4.0))
             if abs(a_star - 1.0) > 0.05:
-                cs = cost_at(np.clip(x + a_star * step, lo, hi))
+                xs_ = np.clip(x + a_star * step, lo, hi)
+                cs = terms(xs_)[0] if cost_at is None else cost_at(xs_)
                 n_res += 1
                 if cs < c_best:
                     a_best, c_best = a_star, cs
         if c_best < cost:
             xn = np.clip(x + a_best * step, lo, hi)
-            cn, gn, An = terms(xn)
+            cn, gn, An = trial if (trial is not None and a_best == 1.0) else terms(xn)
             it += 1
             if _TRACE:
                 print(f"it {it} cost {cost:.12g} -> {cn:.12g} pred {pred:.3g} alpha {a_best:.3g} lam {lam:.3g}")

@@ -19,7 +19,6 @@ from which channels before any solver runs.
 
 from __future__ import annotations
 
-import copy
 import time
 import uuid
 import warnings
@@ -303,16 +302,13 @@ class CalibrationProblem:
                 raise ProblemError(f"{self.name}: solver method 'lm' needs a problem without constraints or latent "
                                    "variables; valid for this one: ipopt")
             J = ca.jacobian(r_data, x)
-            rf = ca.Function("calib_lm_r", [x, par], [r_data])
             rj = ca.Function("calib_lm_rj", [x, par], [r_data, J])
             # the Gauss-Newton terms (½‖r‖², Jᵀr, JᵀJ) and the cost reduced inside CasADi: only
             # n_θ² numbers come back to numpy per iteration, not the n_r × n_θ Jacobian
             xm, pm = ca.MX.sym("x", p.n_free), ca.MX.sym("p", par.numel())
             rm, Jm = rj(xm, pm)
             gn = ca.Function("calib_lm_gn", [xm, pm], [0.5 * ca.dot(rm, rm), ca.mtimes(Jm.T, rm), ca.mtimes(Jm.T, Jm)])
-            rc = rf(xm, pm)
-            cost = ca.Function("calib_lm_cost", [xm, pm], [0.5 * ca.dot(rc, rc)])
-            lm = {"rj": rj, "gn": gn, "cost": cost, "prior": pw}
+            lm = {"rj": rj, "gn": gn, "prior": pw}
             self._nlp = {"solver": None, "lm": lm, "lbx": lbx, "ubx": ubx, "ng": 0, "N": N, "rows": rows, "nz": 0,
                          "projected": None, "jac_builder": jac}
             return
@@ -367,18 +363,36 @@ class CalibrationProblem:
         self._nlp = {"solver": solver, "lbx": lbx, "ubx": ubx, "ng": g.numel(), "N": N, "jac_builder": jac,
                      "rows": rows, "nz": Z.numel(), "projected": projected}
 
-    def with_data(self, data: Recording) -> "CalibrationProblem":
+    def with_data(self, data: Recording, model: MeasurementModel | None = None,
+                  channels: list[Channel] | None = None) -> "CalibrationProblem":
         """The same problem on another recording with the same columns and length (e.g. a
-        simulated prediction of the same experiment): the NLP and its solver, built once by
-        :meth:`setup`, are shared — the data enter them as parameters — so no set-up is
-        repeated. The validation data follow the fit data when they were the same."""
+        simulated prediction of the same experiment, or another recording of a model whose
+        data all enter as inputs): the NLP and its solver, built once by :meth:`setup`, are
+        shared — the data enter them as parameters — so no set-up is repeated. The validation
+        data follow the fit data when they were the same.
+
+        model: a measurement model with the same symbolic part and parameters (e.g. the
+        same effect model bound to the other recording, for its numeric predictions);
+        channels: the same outputs with other noise σ (they enter the fit weights, which are
+        parameters of the NLP too)."""
         if data.n != self.data.n:
             raise DataError(f"{data.source}: {data.n} rows, the problem was set up for {self.data.n}")
-        other = copy.copy(self)
+        other = object.__new__(type(self))  # not copy.copy: __getstate__ drops the built NLP
+        other.__dict__.update(self.__dict__)
         same = self.validation_data is self.data
         other.data = data
         if same:
             other.validation_data = data
+        if model is not None:
+            if [d.name for d in model.parameter_defaults()] != self.params.names:
+                raise ProblemError(f"{self.name}: the new model's parameters differ from the problem's")
+            other.model = model.focus([c.output for c in self.fit_channels])
+        if channels is not None:
+            if [(c.output, c.use) for c in channels] != [(c.output, c.use) for c in self.channels]:
+                raise ProblemError(f"{self.name}: the new channels must have the problem's outputs and uses")
+            other.channels = list(channels)
+            other.fit_channels = [c for c in other.channels if c.use == "fit"]
+            other.validation_channels = [c for c in other.channels if c.use == "validate"]
         other.__dict__.pop("_prep", None)
         other.__dict__.pop("_pred", None)
         other.token = uuid.uuid4().hex
@@ -428,14 +442,27 @@ class CalibrationProblem:
             else:
                 W = np.zeros_like(Y_all)
                 W[:, rows] = self.effective_weights(U_all)[:, rows]
-            cache[key] = (U_all, Y_all, W, {})
-        U_all, Y_all, W, starts = cache[key]
+            cache[key] = (U_all, Y_all, W, {}, {})
+        U_all, Y_all, W, starts, _ = cache[key]
         skey = theta_start.tobytes()
         if skey not in starts:
             if len(starts) > 4:
                 starts.clear()
             starts[skey] = (m.auxiliary(theta_start, U_all), m.latent_guess(theta_start, U_all))
         return (U_all, Y_all, W, *starts[skey])
+
+    def _par_dm(self, rows: np.ndarray, A: np.ndarray, mu: np.ndarray) -> ca.DM:
+        """The solver's parameter vector (U, A, Y, W, μ) as a CasADi DM, for rows already
+        :meth:`_prepare`-d, converted once per (rows, A, μ): a 40 000-entry conversion costs
+        milliseconds, more than a Gauss-Newton iteration."""
+        U_all, Y_all, W, _, dm = self._prep[rows.tobytes()]
+        key = (A.tobytes(), np.asarray(mu, dtype=float).tobytes())
+        if key not in dm:
+            if len(dm) > 4:
+                dm.clear()
+            dm[key] = ca.DM(np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
+                                            W.ravel(order="F"), mu]))
+        return dm[key]
 
     def fit_rows(self, rng: np.random.Generator | None = None) -> np.ndarray:
         """Rows of the fit: the selection's draw, or for ``designed`` the optimal design's rows
@@ -464,7 +491,7 @@ class CalibrationProblem:
         x0 = np.concatenate([(th0 - p.nominal[p.free]) / p.scale, Z0.ravel(order="F")])
         t0 = time.perf_counter()
         if "lm" in nlp:
-            sol, st, xs, projected = self._lm(x0, par, mu)
+            sol, st, xs, projected = self._lm(x0, self._par_dm(rows, A, mu), mu)
         else:
             sol, st, xs, projected = self._ipopt(x0, par)
         elapsed = time.perf_counter() - t0
@@ -489,7 +516,7 @@ class CalibrationProblem:
         pw = lm["prior"]
         P2 = pw ** 2
 
-        par_dm = ca.DM(par)                # converted once per solve, not per evaluation
+        par_dm = par if isinstance(par, ca.DM) else ca.DM(par)  # converted once per solve at most
 
         def terms(xv):
             c, g, H = lm["gn"](xv, par_dm)
@@ -497,13 +524,9 @@ class CalibrationProblem:
             return (float(c) + 0.5 * float(rp @ rp), np.asarray(g, float).ravel() + pw * rp,
                     np.asarray(H, float) + np.diag(P2))
 
-        def cost_at(xv):
-            rp = pw * (xv - mu)
-            return float(lm["cost"](xv, par_dm)) + 0.5 * float(rp @ rp)
-
         tol = self.settings.tol
         xs, cost, it, converged, reason, _ = bounded_gauss_newton(
-            terms, cost_at, x0, nlp["lbx"], nlp["ubx"], xtol=tol, ftol=tol, gtol=tol, max_iter=self.settings.max_iter)
+            terms, None, x0, nlp["lbx"], nlp["ubx"], xtol=tol, ftol=tol, gtol=tol, max_iter=self.settings.max_iter)
         ok = converged and bool(np.all(np.isfinite(xs)))
         return ({"f": cost}, {"success": ok, "return_status": reason, "iter_count": it}, xs, False)
 
@@ -540,13 +563,14 @@ class CalibrationProblem:
             raise ProblemError(f"{self.name}: the weighted Jacobian of a model with latent variables needs the "
                                "closure's sensitivities; use the identifiability report")
         th = p.clip(np.asarray(theta_free, dtype=float))
-        U_all, Y_all, W, A, _ = self._prepare(np.arange(self.data.n), p.full(th))
-        par = np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
-                              W.ravel(order="F"), np.zeros(p.n_free)])
+        every = np.arange(self.data.n)
+        U_all, Y_all, W, A, _ = self._prepare(every, p.full(th))
         xs = (th - p.nominal[p.free]) / p.scale
         if "lm" in nlp:
-            Jx = np.asarray(nlp["lm"]["rj"](xs, par)[1], dtype=float)
+            Jx = np.asarray(nlp["lm"]["rj"](xs, self._par_dm(every, A, np.zeros(p.n_free)))[1], dtype=float)
         else:
+            par = np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
+                                  W.ravel(order="F"), np.zeros(p.n_free)])
             if "jac" not in nlp:
                 nlp["jac"] = nlp.pop("jac_builder")()
             Jx = np.asarray(nlp["jac"](xs, np.zeros((0, 1)), par)[0], dtype=float)

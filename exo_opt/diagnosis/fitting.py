@@ -49,6 +49,7 @@ variance after the step that adds c, inflated by N/N_eff for autocorrelation and
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -75,24 +76,32 @@ def quadrature_weights(rows: np.ndarray, n: int) -> np.ndarray:
 
 class EffectModel(MeasurementModel):
     """Measurement model of a plant with an effect set on the fitting rows (engine adapter):
-    symbolic = the plant's smooth chain, predict = its exact full-rate simulation at the rows."""
+    symbolic = the plant's smooth chain, predict = its exact full-rate simulation at the rows.
+
+    With a ``template`` (the plant's :meth:`~exo_opt.diagnosis.plant.Plant.smooth_template`)
+    the recorded data enter as the model's inputs — row ``w`` the quadrature weights, rows
+    ``u0 …`` the plant's input matrix (``inputs``: their values, (1 + m) × rows) — so the
+    symbolic part, and the engine problem built on it, serve any recording of that shape."""
 
     pointwise = False
     symbol = "SX"
     expandable = True
 
     def __init__(self, plant: Plant, names: list[str], rec: Recording, rows: np.ndarray,
-                 weights: np.ndarray | None = None):
+                 weights: np.ndarray | None = None, template: ca.Function | None = None,
+                 inputs: np.ndarray | None = None):
         self.plant = plant
         self.names = canonical(names)
         self.effects = [fx.create(n) for n in self.names]
         self.rec = rec
         self.rows = np.asarray(rows, dtype=int)
         self.weights = np.ones(self.rows.size) if weights is None else np.asarray(weights, dtype=float)
-        self.inputs = []
+        self.template = template
+        self.input_values = inputs
+        self.inputs = [] if template is None else ["w"] + [f"u{j}" for j in range(template.size1_in(1))]
         self.outputs = list(plant.channels)
         self.name = f"{plant.name} + {', '.join(self.names) or 'nothing'}"
-        self._f = plant.smooth(rec, self.effects, self.rows)
+        self._f = template if template is not None else plant.smooth(rec, self.effects, self.rows)
         self._jac = None
 
     def parameter_defaults(self):
@@ -102,9 +111,12 @@ class EffectModel(MeasurementModel):
         return [d.name for d in self.parameter_defaults()]
 
     def symbolic(self, theta, U, A, Z):
-        outs = self._f(theta)
+        if self.template is not None:
+            U = ca.DM(self.input_values) if U is None else U  # None: this model's own recording
+            outs, w = self._f(theta, U[1:, :]), U[0, :]
+        else:
+            outs, w = self._f(theta), ca.DM(self.weights).T
         outs = outs if isinstance(outs, (list, tuple)) else [outs]
-        w = ca.DM(self.weights).T
         return ca.vertcat(*[w * ca.reshape(o, 1, -1) for o in outs]), ca.SX.zeros(0, 1)
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
@@ -113,13 +125,24 @@ class EffectModel(MeasurementModel):
         if self._jac is None:
             th = ca.SX.sym("theta", self._f.size1_in(0))
             Y, _ = self.symbolic(th, None, None, None)
-            self._jac = ca.Function("dydtheta", [th], [ca.jacobian(ca.vec(Y.T), th)])
+            self._jac = ca.Function("dydtheta", [th], [ca.jacobian(ca.vec(Y[:, : self.rows.size].T), th)])
         return np.array(self._jac(theta))
 
     def predict(self, theta, U=None):
         nominal = np.asarray(theta)[: len(self.plant.nominal_defaults())]
         sim = self.plant.simulate(self.rec, with_values(self.names, self.parameter_names(), theta), nominal=nominal)
-        return np.vstack([self.weights * sim[c][self.rows] for c in self.outputs])
+        out = np.vstack([self.weights * sim[c][self.rows] for c in self.outputs])
+        n = self.rows.size if self.input_values is None else self.input_values.shape[1]
+        return np.pad(out, ((0, 0), (0, n - self.rows.size)))
+
+
+PAD_ROWS = 64
+"""Fitting copies of plants with a smooth template are padded (weight 0) to a multiple of
+this many rows, so recordings whose fitting rows differ by a few turning points share one
+built effect model."""
+
+SHARED_MODELS = 64
+"""Built effect models (templates and set-up engine problems) a plant keeps at most."""
 
 
 def with_values(names: list[str], param_names: list[str], theta: np.ndarray) -> list[fx.Effect]:
@@ -152,6 +175,35 @@ def _probe(theta: np.ndarray, names: list[str], candidate: str) -> np.ndarray:
         k = names.index(f"{candidate}.{q.name}")
         th[k] = q.off + PROBE * (q.small - q.off)
     return th
+
+
+class Deferred(Mapping):
+    """A read-only mapping computed on first access — a fit's standard errors and intervals:
+    most fits of a search are only compared by χ², and the sandwich costs a Jacobian. Pickles
+    as the plain dict."""
+
+    def __init__(self, compute):
+        self._compute, self._data = compute, None
+
+    def _get(self) -> dict:
+        if self._data is None:
+            self._data, self._compute = dict(self._compute()), None
+        return self._data
+
+    def __getitem__(self, key):
+        return self._get()[key]
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+    def __repr__(self) -> str:
+        return repr(self._get())
+
+    def __reduce__(self):
+        return (dict, (self._get(),))
 
 
 def intervals_95(theta: dict[str, float], se: dict[str, float]) -> dict[str, tuple[float, float]]:
@@ -244,12 +296,15 @@ class FitSettings:
 @dataclass
 class FittingCopy:
     """The rows of the recording a set of fits sees: full-rate indices ``rows``, quadrature
-    weights, which rows belong to the uniform decimation, and the weighted engine data."""
+    weights, which rows belong to the uniform decimation, and the weighted engine data; with a
+    plant's smooth template, ``inputs`` ((1 + m) × rows of the data: weights and the plant's
+    input matrix, padded with zero weight to :data:`PAD_ROWS`), also columns of ``data``."""
 
     rows: np.ndarray
     weights: np.ndarray
     uniform: np.ndarray
     data: EngineRecording
+    inputs: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -278,12 +333,15 @@ class Fitter:
         self.settings = settings or FitSettings()
         self.universe = canonical(universe if universe is not None else plant.candidates)
         self.decimate = self._decimation()
-        self._copies: dict[bytes, FittingCopy] = {}
+        self._copies: dict[tuple, FittingCopy] = {}
+        self._copy_of: dict[tuple, tuple] = {}               # effect set -> key of its copy
         self._models: dict[tuple, EffectModel] = {}
         self._problems: dict[tuple, CalibrationProblem] = {}
         self._setups: dict[tuple, CalibrationProblem] = {}  # set-up problems, shared by with_recording
         self._score_cache: dict[tuple, np.ndarray] = {}       # nuisance Jacobians of the score test
+        self._scores: dict[tuple, tuple] = {}                 # full-rate score contributions of fits
         self.n_solves, self.solve_time, self.setup_time = 0, 0.0, 0.0
+        self.n_setups = 0                                      # engine problems this fitter set up
 
     def with_sigma(self, sigma: dict[str, float]) -> "Fitter":
         """The same fitting copies and smooth chains with other noise floors (engine problems,
@@ -294,6 +352,7 @@ class Fitter:
         other._problems = {}
         other._setups = {}
         other._score_cache = {}
+        other._scores = {}
         return other
 
     def with_recording(self, rec: Recording) -> "Fitter":
@@ -310,9 +369,12 @@ class Fitter:
         other.__dict__.update(self.__dict__)
         other.rec = rec
         other._copies = {}
+        other._copy_of = {}
         other._problems = {}
         other._score_cache = {}
+        other._scores = {}
         other.n_solves, other.solve_time, other.setup_time = 0, 0.0, 0.0
+        other.n_setups = 0
         return other
 
     def _decimation(self) -> int:
@@ -328,16 +390,46 @@ class Fitter:
         return dec
 
     def copy(self, names) -> FittingCopy:
-        """The fitting copy of an effect set (shared by the sets that keep the same rows)."""
-        rows = np.asarray(self.plant.fitting_rows(self.rec, self.decimate, [fx.create(n) for n in canonical(names)]),
-                          dtype=int)
-        key = rows.tobytes()
+        """The fitting copy of an effect set (shared by the sets that keep the same rows and
+        read the same inputs)."""
+        names = tuple(canonical(names))
+        if names in self._copy_of:
+            return self._copies[self._copy_of[names]]
+        effs = [fx.create(n) for n in names]
+        rows = np.asarray(self.plant.fitting_rows(self.rec, self.decimate, effs), dtype=int)
+        U = self.plant.smooth_inputs(self.rec, effs, rows)
+        key = (rows.tobytes(), None if U is None else U.shape)
         if key not in self._copies:
             w = quadrature_weights(rows, len(self.rec))
-            data = EngineRecording({c: w * self.rec[c][rows] for c in self.plant.channels},
-                                   self.rec.source or "recording")
-            self._copies[key] = FittingCopy(rows, w, rows % self.decimate == 0, data)
+            cols = {c: w * self.rec[c][rows] for c in self.plant.channels}
+            inputs = None
+            if U is not None:
+                pad = -rows.size % PAD_ROWS
+                inputs = np.vstack([np.pad(w, (0, pad)), np.pad(np.asarray(U, dtype=float), ((0, 0), (0, pad)), mode="edge")])
+                cols = {c: np.pad(v, (0, pad)) for c, v in cols.items()}
+                cols.update({"w": inputs[0], **{f"u{j}": inputs[1 + j] for j in range(U.shape[0])}})
+            self._copies[key] = FittingCopy(rows, w, rows % self.decimate == 0,
+                                            EngineRecording(cols, self.rec.source or "recording"), inputs)
+        self._copy_of[names] = key
         return self._copies[key]
+
+    def _shared(self, key: tuple, cp: FittingCopy) -> dict:
+        """The plant's built effect model of a set for data of ``cp``'s shape: the template
+        and (once a fitter has set it up) the engine problem, reused by every recording of
+        that shape (:meth:`~exo_opt.diagnosis.plant.Plant.smooth_template`)."""
+        store = self.plant.__dict__.setdefault("_shared_models", {})
+        dt = float(np.median(np.diff(self.rec.t)))
+        S = self.settings
+        skey = (key, cp.inputs.shape, round(dt, 12), self.plant.template_key(), S.solver, S.tol, S.max_iter, S.hessian)
+        if skey not in store:
+            if len(store) >= SHARED_MODELS:
+                store.pop(next(iter(store)))
+            t0 = time.perf_counter()
+            template = self.plant.smooth_template([fx.create(n) for n in key], dt,
+                                                  (cp.inputs.shape[0] - 1, cp.inputs.shape[1]))
+            store[skey] = {"template": template, "problem": None}
+            self.setup_time += time.perf_counter() - t0
+        return store[skey]
 
     # ------------------------------------------------------------ per effect set
     def _check(self, names) -> tuple:
@@ -353,7 +445,8 @@ class Fitter:
         if key not in self._models:
             t0 = time.perf_counter()
             cp = self.copy(key)
-            self._models[key] = EffectModel(self.plant, list(key), self.rec, cp.rows, cp.weights)
+            template = None if cp.inputs is None else self._shared(key, cp)["template"]
+            self._models[key] = EffectModel(self.plant, list(key), self.rec, cp.rows, cp.weights, template, cp.inputs)
             self.setup_time += time.perf_counter() - t0
         return self._models[key]
 
@@ -365,14 +458,22 @@ class Fitter:
         if key not in self._problems:
             model = self.model(key)
             t0 = time.perf_counter()
-            blocks = [ParameterBlock(d.name, components=[d.name]) for d in model.parameter_defaults()]
+            cp = self.copy(key)
             channels = [Channel(c, sigma=self.sigma[c]) for c in self.plant.channels]
-            pr = CalibrationProblem(model, blocks, channels, self.copy(key).data, name="diagnosis",
-                                    settings=SolverSettings(tol=self.settings.tol if self.settings.solver == "ipopt" else LM_TOL,
-                                                            max_iter=self.settings.max_iter,
-                                                            hessian=self.settings.hessian, method=self.settings.solver,
-                                                            extra={"ipopt.mu_strategy": "adaptive"}))
-            pr.setup()
+            shared = None if cp.inputs is None else self._shared(key, cp)
+            if shared is not None and shared["problem"] is not None:
+                pr = shared["problem"].with_data(cp.data, model=model, channels=channels)
+            else:
+                blocks = [ParameterBlock(d.name, components=[d.name]) for d in model.parameter_defaults()]
+                pr = CalibrationProblem(model, blocks, channels, cp.data, name="diagnosis",
+                                        settings=SolverSettings(tol=self.settings.tol if self.settings.solver == "ipopt" else LM_TOL,
+                                                                max_iter=self.settings.max_iter,
+                                                                hessian=self.settings.hessian, method=self.settings.solver,
+                                                                extra={"ipopt.mu_strategy": "adaptive"}))
+                pr.setup()
+                self.n_setups += 1
+                if shared is not None:
+                    shared["problem"] = pr
             self._problems[key] = self._setups[key] = pr
             self.setup_time += time.perf_counter() - t0
         return self._problems[key]
@@ -422,9 +523,9 @@ class Fitter:
         if not evaluate:
             return Fit(names, theta, {}, {}, {}, np.nan, 0, np.nan, len(act), sol.success, sol.iterations, sol.time_s)
         f = self.evaluate(names, theta)
-        if rows is None:
-            f.se = self.standard_errors(f)
-            f.intervals = intervals_95(theta, f.se)
+        if rows is None:  # computed when first read
+            f.se = Deferred(lambda: self.standard_errors(f))
+            f.intervals = Deferred(lambda: intervals_95(theta, f.se))
         f.success, f.iterations, f.time_s = sol.success, sol.iterations, sol.time_s
         return f
 
@@ -436,7 +537,7 @@ class Fitter:
             pr = self.problem(names)
             if pr.params.n_free == len(theta):
                 t0 = time.perf_counter()
-                J = pr.weighted_jacobian(np.asarray(theta, dtype=float))
+                J = pr.weighted_jacobian(np.asarray(theta, dtype=float))[:, : self.copy(names).n]  # padding off
                 self.setup_time += time.perf_counter() - t0
                 return J.reshape(-1, J.shape[2])
         t0 = time.perf_counter()
@@ -479,6 +580,9 @@ class Fitter:
         m = self.model(f.names)
         names = m.parameter_names()
         th = np.array([f.theta[k] for k in names])
+        key = (tuple(f.names), th.tobytes())
+        if key in self._scores:
+            return self._scores[key]
         cp = self.copy(f.names)
         chans = self.plant.channels
         Jw = self._weighted_jacobian(f.names, th).reshape(len(chans), cp.n, len(names)) / cp.weights[None, :, None]
@@ -490,7 +594,10 @@ class Fitter:
             Jc = np.column_stack([np.interp(t, cp.rows, Jw[i, :, k]) for k in range(len(names))])
             S += Jc * (f.residuals[c] / self.sigma[c])[:, None]
             JtJ += Jc.T @ Jc
-        return S, JtJ, self.bandwidth(S)
+        if len(self._scores) > 4:
+            self._scores.clear()
+        self._scores[key] = (S, JtJ, self.bandwidth(S))
+        return self._scores[key]
 
     def bandwidth(self, S: np.ndarray) -> int:
         """Bartlett bandwidth L [samples] of the sandwich: ``FitSettings.bandwidth`` if set;

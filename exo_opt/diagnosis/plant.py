@@ -97,6 +97,29 @@ class Plant:
     def smooth(self, rec: Recording, effects: list[fx.Effect], rows: np.ndarray | None = None) -> ca.Function:
         raise NotImplementedError
 
+    def smooth_inputs(self, rec: Recording, effects: list[fx.Effect], rows: np.ndarray) -> np.ndarray | None:
+        """Optional: the recorded data the smooth chain reads at ``rows``, as a matrix U
+        (inputs × rows). A plant that returns one also implements :meth:`smooth_template`,
+        and its effect models are then built once per (effect set, shape of U) and reused for
+        every recording (the fitter keeps them on the plant). None (default): the data are
+        constants of :meth:`smooth`, built for each recording."""
+        return None
+
+    def smooth_template(self, effects: list[fx.Effect], dt: float, shape: tuple[int, int]) -> ca.Function:
+        """CasADi SX Function (θ, U) -> (ŷ_1, …, ŷ_c): :meth:`smooth` with the input matrix of
+        :meth:`smooth_inputs` (``shape``; samples every dt [s]) as an argument."""
+        raise NotImplementedError
+
+    def template_key(self) -> tuple:
+        """Settings of the plant its :meth:`smooth_template` depends on beyond (effects, dt,
+        shape): part of the key under which built effect models are reused."""
+        return ()
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_shared_models", None)  # built effect models stay in their process
+        return state
+
     def fitting_rows(self, rec: Recording, decimate: int, effects: list[fx.Effect]) -> np.ndarray:
         """Rows of the fitting copy: every ``decimate``-th row."""
         return np.arange(0, len(rec), max(1, int(decimate)))
@@ -208,6 +231,18 @@ class SEAPlant(Plant):
                                        eps_phi=self.eps_phi, eps_q=self.eps_q, newton_steps=self.newton_steps,
                                        max_delay=self.max_delay)
         return f if f.is_a("SXFunction") else f.expand()
+
+    def smooth_inputs(self, rec, effects, rows):
+        """φ at the fitting rows, or its lag matrix with a delay (:meth:`~exo_opt.actuators.simulation.SEAJointModel.smooth_inputs`)."""
+        return self.model.smooth_inputs(rec.t, rec[self.columns["phi"]], list(effects), rows, self.max_delay)
+
+    def smooth_template(self, effects, dt, shape):
+        f = self.model.smooth_template(list(effects), dt, shape, eps_phi=self.eps_phi, eps_q=self.eps_q,
+                                       newton_steps=self.newton_steps, max_delay=self.max_delay)
+        return f if f.is_a("SXFunction") else f.expand()
+
+    def template_key(self):
+        return (id(self.model), self.eps_phi, self.eps_q, self.newton_steps, self.max_delay)
 
     def parameter_defaults(self, effects):
         """Effect parameters with the delay bounded by ``max_delay`` (what the smooth part
