@@ -69,7 +69,8 @@ class Synthetic:
     """``[data.synthetic]``: truth {parameter: value}, sweep inputs, duration [s], rate [Hz],
     noise {column: σ}, seed; ``recorded``: the (duration, rate, sweep tables) of a
     ``sweep_file`` that replaces the sweep of the fit recording (e.g. one written by
-    ``exo-opt design-experiment``; the validation recording keeps the file's own sweep)."""
+    ``exo-opt design-experiment``; the validation recording keeps the file's own sweep), and
+    ``sweep_file`` the path it was read from (named in errors about it)."""
 
     truth: dict
     sweep: tuple
@@ -78,6 +79,7 @@ class Synthetic:
     noise: dict
     seed: int
     recorded: tuple | None = None
+    sweep_file: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -152,8 +154,13 @@ class CalibrationTask:
             rec = read_csv(self.data_csv)
         elif syn is not None:
             truth = dict(syn.truth)
-            rec = simulate(self.model, self._theta_with(truth), self._fit_sweep(), syn.noise,
-                           np.random.default_rng(syn.seed + seed))
+            try:
+                rec = simulate(self.model, self._theta_with(truth), self._fit_sweep(), syn.noise,
+                               np.random.default_rng(syn.seed + seed))
+            except ProblemError as exc:
+                if syn.recorded is None or syn.sweep_file is None:
+                    raise
+                raise ProblemError(f"{syn.sweep_file}: {exc}") from None
         else:
             raise ProblemError(f"{self.path}: no data: give [data] csv, [data.synthetic] or --data CSV")
         val = None
@@ -305,10 +312,13 @@ def _synthetic(path: Path, d: dict) -> Synthetic | None:
     syn = d["synthetic"]
     check_keys(syn, {"truth", "duration", "rate", "noise", "sweep", "seed", "sweep_file"}, where)
     sweep = _sweep_tables(syn.get("sweep", []), f"{path}: [[data.synthetic.sweep]]")
-    recorded = None
+    recorded = sf = None
     if "sweep_file" in syn:
         from exo_opt.config import read_toml
 
+        if not isinstance(syn["sweep_file"], str):
+            raise ProblemError(f"{where}: sweep_file must be a path (a string, relative to the problem file), "
+                               f"got {syn['sweep_file']!r}")
         sf = resolve_relative(path, syn["sweep_file"])
         if not sf.exists():
             raise ProblemError(f"{where}: sweep_file {sf} does not exist")
@@ -323,7 +333,7 @@ def _synthetic(path: Path, d: dict) -> Synthetic | None:
     truth = {k: number(syn.get("truth", {}), k, f"{where} truth") for k in syn.get("truth", {})}
     return Synthetic(truth, tuple(sweep), number(syn, "duration", where, 20.0, unit="s", positive=True),
                      number(syn, "rate", where, 100.0, unit="Hz", positive=True), noise,
-                     int(number(syn, "seed", where, 0)), recorded)
+                     int(number(syn, "seed", where, 0)), recorded, sf)
 
 
 def _sweep_tables(tables, where: str) -> tuple:
@@ -381,8 +391,15 @@ def load(path: Path, table: dict) -> CalibrationTask:
     name = table.get("name", path.stem)
     if not isinstance(name, str):
         raise ProblemError(f"{path}: 'name' must be a string")
+    model = build_model(path, _table(table, "model", str(path)))
+    if synthetic is not None and synthetic.recorded is not None:
+        from exo_opt.errors import UnknownName
+
+        for s in synthetic.recorded[2]:
+            if s["name"] not in model.inputs:
+                raise UnknownName("model input", s["name"], list(model.inputs), where=f"{synthetic.sweep_file}: [[sweep]]")
     return CalibrationTask(
-        path=path, name=name, model=build_model(path, _table(table, "model", str(path))),
+        path=path, name=name, model=model,
         blocks=_blocks(path, table), channels=_channels(path, table), inputs=_inputs(path, table),
         selection=_selection(path, table), solver=solver, starts=starts, monte_carlo=mc, fixed=fixed,
         data_csv=resolve_relative(path, d["csv"]) if "csv" in d else None,
