@@ -90,6 +90,28 @@ def test_criteria_against_dense_linear_algebra(rng):
     assert criteria.cost("d", np.zeros((5, 5))) == np.inf
 
 
+def test_e_criterion_over_the_informed_directions(rng):
+    """A data information with a known null vector v: λ_min(P + M) is the prior's vᵀPv = 1 for
+    every M, while λ_min(Vᵀ(P + M)V) over the informed basis is the smallest informed eigenvalue."""
+    from exo_opt.experiment import criteria
+
+    v = np.array([0.0, 0.0, 0.0, 0.0, -0.833, 1.0])
+    v /= np.linalg.norm(v)
+    Q = np.linalg.qr(np.column_stack([v, rng.standard_normal((6, 5))]))[0]   # first column ±v
+    lam = np.array([0.0, 4.0, 30.0, 200.0, 900.0, 5e4])
+    M = Q @ np.diag(lam) @ Q.T
+    I = np.eye(6) + M
+    assert criteria.cost("e", I) == pytest.approx(-1.0, abs=1e-9)
+    V = criteria.informed_basis(M)
+    assert V.shape == (6, 5) and np.allclose(V.T @ V, np.eye(5)) and np.allclose(V.T @ v, 0.0, atol=1e-9)
+    N = criteria.uninformed(M)
+    assert N.shape == (6, 1) and abs(abs(float(N[:, 0] @ v)) - 1.0) < 1e-9
+    assert criteria.cost("e", criteria.reduce(I, V)) == pytest.approx(-5.0, rel=1e-9)
+    assert criteria.reduce(np.stack([I, 2 * I]), V).shape == (2, 5, 5)
+    assert criteria.informed_basis(M + np.eye(6)) is None      # everything informed: no reduction
+    assert criteria.reduce(I, None) is I
+
+
 def test_symbolic_criteria_equal_numeric(rng):
     import casadi as ca
 

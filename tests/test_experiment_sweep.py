@@ -76,6 +76,37 @@ def test_designed_sweep_beats_the_problems_own_sweep(designed):
     assert ex["design"] == "sweep" and ex["units"]["sweep.inputs.frequency"] == "Hz"
 
 
+def test_e_optimal_sweep_raises_the_smallest_informed_eigenvalue(tmp_path):
+    """--criterion e --design sweep: λ_min(I) is the prior's 1 for every sweep (l_GH − 0.833·l_FG
+    enters no measurement), so E-optimality is taken over the 5 directions the data inform.
+    Recomputed here from trajectory.csv (the information of 50 random rows of the designed path):
+    the smallest informed eigenvalue is the second eigenvalue of I, and it beats the default's."""
+    from exo_opt.experiment.fisher import FisherModel
+    from exo_opt.problems import load_problem
+    from exo_opt.signals.recording import read_csv
+
+    out = tmp_path / "e"
+    rc = _cli(["design-experiment", str(FINGER), "--out", str(out), "--duration", "10s", "--design", "sweep",
+               "--criterion", "e"])
+    assert rc == 0
+    ex = json.loads((out / "experiment.json").read_text())
+    c = ex["criterion"]
+    assert c["name"] == "e" and c["subspace"]["dimension"] == 5 and c["subspace"]["left_out"] == ["l_GH - 0.833·l_FG"]
+    task = load_problem(FINGER)
+    pb = task.problem()
+    fm = FisherModel(pb, task.model)
+    rec = read_csv(out / "trajectory.csv")
+    U = np.vstack([rec.columns[n] for n in task.model.inputs])
+    pool = fm.pool(U)
+    assert pool.ok.all()
+    lam = np.linalg.eigvalsh(fm.information(pool, np.full(U.shape[1], 50 / U.shape[1])))
+    assert lam[0] == pytest.approx(1.0, abs=1e-6)              # the prior's, whatever the sweep
+    assert -c["designed"] == pytest.approx(lam[1], rel=1e-6)
+    # default (the problem's own 20 s sweep): λ₂ = 5.58; the 10 s e-design: 13.7
+    assert -c["default"] == pytest.approx(5.58, rel=0.01)
+    assert 9.0 < -c["designed"] < 25.0
+
+
 def test_calibration_records_the_designed_sweep_from_a_sweep_file(designed):
     """[data.synthetic] sweep_file: the fit recording follows the designed path (inputs within
     5 σ of the sensor noise), the validation recording keeps the problem's own sweep."""

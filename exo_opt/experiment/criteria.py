@@ -11,6 +11,16 @@
 
 Functions take a batch of matrices (K, n, n) and return (K,) costs, so a selection
 algorithm can score every candidate exchange at once.
+
+Directions no data inform. When a combination of parameters enters no measurement (the
+finger's ``l_GH - 0.833·l_FG``: the redundant sensor sees only √(l_FG² + l_GH²)), the data
+information M = Σ_k B_kᵀ B_k has a null vector v and λ_min(P + M) = vᵀ P v is the prior's
+whatever the design: the ``e`` criterion is then constant (−1 with the calibration's scaling
+s = σ_p) and gives the optimizer nothing. :func:`informed_basis` returns an orthonormal basis V
+(n × r) of the directions M informs (eigenvalues above rtol·λ_max), and ``e`` is taken over
+them, −λ_min(Vᵀ I V) (:func:`reduce`): the worst-determined direction among those the data can
+determine at all. ``d``, ``a`` and ``target`` need no such reduction (the null direction adds the
+constant log vᵀPv, resp. a constant variance).
 """
 
 from __future__ import annotations
@@ -59,3 +69,29 @@ def cost(name: str, I: np.ndarray, T: np.ndarray | None = None, n_target: int = 
 def target_matrix(g: np.ndarray) -> tuple[np.ndarray, int]:
     """(T = gᵀ g, number of target rows) from the σ-normalized target sensitivities g (m × n)."""
     return g.T @ g, int(g.shape[0])
+
+
+def informed_basis(M: np.ndarray, rtol: float = 1e-9) -> np.ndarray | None:
+    """Orthonormal basis V (n × r) of the directions the data information M (n × n, scaled
+    variables, *without* the prior) informs: the eigenvectors with eigenvalue > rtol·λ_max.
+    None when every direction is informed (no reduction) or none is."""
+    Ms = 0.5 * (M + M.T)
+    w, Q = np.linalg.eigh(Ms)
+    keep = w > rtol * max(float(w.max()), 0.0)
+    if keep.all() or not keep.any():
+        return None
+    return Q[:, keep]
+
+
+def uninformed(M: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """Orthonormal basis (n × (n − r)) of the directions M leaves without information."""
+    Ms = 0.5 * (M + M.T)
+    w, Q = np.linalg.eigh(Ms)
+    return Q[:, ~(w > rtol * max(float(w.max()), 0.0))]
+
+
+def reduce(I: np.ndarray, V: np.ndarray | None) -> np.ndarray:
+    """Vᵀ I V for one (n, n) or a batch (..., n, n) of information matrices (I itself when V is None)."""
+    if V is None:
+        return I
+    return np.einsum("ia,...ij,jb->...ab", V, I, V)

@@ -115,6 +115,7 @@ class ExperimentDesign:
     prior_std: np.ndarray | None = None
     robust: dict = field(default_factory=dict)
     sweep: dict = field(default_factory=dict)
+    subspace: dict = field(default_factory=dict)   # criterion e: the directions it is taken over
 
     def to_json(self) -> dict:
         def block(se):
@@ -128,7 +129,9 @@ class ExperimentDesign:
             "criterion": {"name": self.criterion, "default": self.cost_default, "designed": self.cost_designed,
                           "meaning": {"d": "-log det I", "a": "tr I^-1 (prior-scaled units)",
                                       "e": "-lambda_min(I)", "target": "mean target variance / sigma^2"}
-                          [self.criterion]},
+                          [self.criterion] if not self.subspace else
+                          "-lambda_min(V^T I V), V an orthonormal basis of the directions the default "
+                          "excitation's data inform", **({"subspace": self.subspace} if self.subspace else {})},
             "samples": int(self.samples),
             "parameters": {"default": block(self.se_default), "designed": block(self.se_designed)},
             "rests_on_prior": {"default": self.rests_on_prior(self.se_default),
@@ -172,6 +175,9 @@ class ExperimentDesign:
         lines = [f"experiment design for '{self.problem_name}': {self.design}, criterion {self.criterion}, "
                  f"{self.samples} samples",
                  f"  criterion (dimensionless): default {self.cost_default:.4g} -> designed {self.cost_designed:.4g}"]
+        if self.subspace:
+            lines.append(f"  criterion e over the {self.subspace['dimension']} directions the data inform "
+                         f"(left out, no data inform them: {'; '.join(self.subspace['left_out'])})")
         if self.robust:
             rc = self.robust["criterion"]
             lines.append(f"  robust criterion (mean over {self.robust['draws']} prior draws of θ): "
@@ -384,7 +390,13 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     T, n_t = (criteria.target_matrix(fisher.target_sensitivities(U_val, targets)) if targets else (None, 1))
     if s.criterion == "target" and not targets:
         raise ProblemError(f"{task.path}: the target criterion needs validation channels (use = \"validate\")")
-    cost_def = float(criteria.cost(s.criterion, I_def, T, n_t))
+    # criterion e: over the directions the default excitation informs (criteria module docstring)
+    V_e = criteria.informed_basis(I_def - fisher.prior) if s.criterion == "e" else None
+
+    def crit_cost(I, Tm=T, nt=n_t) -> float:
+        return float(criteria.cost(s.criterion, criteria.reduce(I, V_e), Tm, nt))
+
+    cost_def = crit_cost(I_def)
     columns = [inp.column for inp in problem.inputs]
     baseline, rows, sweep_block = {}, None, {}
     # robust (pseudo-Bayesian) design: the same information at prior draws θ_j
@@ -405,18 +417,19 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
             # (its B_k is zero); the candidates are the poses usable at θ₀
             pools = [fj.pool(U_def) for fj in fishers]
             M_design, T_design, n_design = np.stack([pj.M for pj in pools]), Ts, 1
+        M_design, prior_design = criteria.reduce(M_design, V_e), criteria.reduce(fisher.prior, V_e)
         if n > int(usable.sum()):
             raise ProblemError(f"{task.path}: the candidate pool (the recording, {int(usable.sum())} usable "
                                f"rows) is smaller than the {n} samples to select")
         t0 = time.perf_counter()
-        sel = selection.optimal(M_design, fisher.prior, n, s.criterion, usable, T_design, n_design)
+        sel = selection.optimal(M_design, prior_design, n, s.criterion, usable, T_design, n_design)
         t_design = time.perf_counter() - t0
         t0 = time.perf_counter()
         greedy = selection.greedy(pool_def.M, fisher.prior, n, "d", pool_def.ok)
         t_greedy = time.perf_counter() - t0
         I_g = fisher.prior + pool_def.M[greedy.rows].sum(axis=0)
         baseline = {"method": greedy.method + " (FIGAROH-style)", "time_s": t_greedy,
-                    "criterion": float(criteria.cost(s.criterion, I_g, T, n_t)),
+                    "criterion": crit_cost(I_g),
                     "half_width_95": {nm: float(Z95 * v) for nm, v in
                                       zip(p.free_names, np.sqrt(np.maximum(np.diag(fisher.covariance(I_g)), 0)) * p.scale)}}
         rows = sel.rows
@@ -435,7 +448,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
         sw = design_sweep(fisher, list(syn.sweep), s.duration, syn.rate, n, s.criterion, harmonics=s.harmonics,
                           T=Ts if s.robust else T, n_target=1 if s.robust else n_t, thetas=draws,
                           speed_max=(s.limits.speed_max if s.limits is not None and np.isfinite(s.limits.speed_max)
-                                     else None))
+                                     else None), basis=V_e)
         t_design = time.perf_counter() - t0
         pool, I_des = _path_information(task, fisher, sw.U, n, "sweep")
         t_out, U_out = sw.t, sw.U
@@ -464,14 +477,14 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
         t0 = time.perf_counter()
         traj = design_trajectory(fisher, s.limits, s.duration, n, s.criterion, harmonics=s.harmonics,
                                  T=Ts if s.robust else T, n_target=1 if s.robust else n_t,
-                                 thetas=draws)
+                                 thetas=draws, basis=V_e)
         t_design = time.perf_counter() - t0
         pool, I_des = _path_information(task, fisher, traj.U, n, "path")
         t_out, U_out = traj.t, traj.U
         solver = {"method": f"IPOPT, Fourier path, {s.harmonics} harmonics", "time_s": t_design,
                   "iterations": traj.iterations, "status": traj.status, "success": traj.success,
                   "criterion_start": traj.cost_start}
-    cost_des = float(criteria.cost(s.criterion, I_des, T, n_t))
+    cost_des = crit_cost(I_des)
     robust = {}
     if s.robust:
         w_def = default_weights(problem, problem.data.n)
@@ -486,7 +499,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                 I_des_r.append(fj.information(pt, np.full(len(t_out), min(n, len(t_out)) / len(t_out)) * pt.ok))
 
         def mean_cost(Is):
-            return float(np.mean([criteria.cost(s.criterion, I, Tj, 1) for I, Tj in zip(Is, Ts)]))
+            return float(np.mean([crit_cost(I, Tj, 1) for I, Tj in zip(Is, Ts)]))
 
         def hw_rms(Is):
             se = np.array([p.scale * np.sqrt(np.maximum(np.diag(fisher.covariance(I)), 0.0)) for I in Is])
@@ -505,9 +518,19 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     tunits = {c.column: ("rad" if c.output in problem.model.angle_outputs or c.output in
                          getattr(task.model, "angle_outputs", []) else "m") for c in targets}
     solver["total_time_s"] = time.perf_counter() - t_start
-    return ExperimentDesign(task.name, s.design, s.criterion, n, columns, np.asarray(t_out, float), U_out,
+    subspace = {}
+    if V_e is not None:
+        from exo_opt.calibration.identifiability import combination_text, rref
+
+        null = criteria.uninformed(I_def - fisher.prior)
+        subspace = {"dimension": int(V_e.shape[1]), "of": int(p.n_free),
+                    "left_out": [combination_text(r, list(p.free_names)) for r in rref((null * p.scale[:, None]).T)],
+                    "what": "parameter combinations no data of the default excitation inform (eigenvalue of its "
+                            "data information below 1e-9 x the largest); they keep the prior whatever the design"}
+    design = ExperimentDesign(task.name, s.design, s.criterion, n, columns, np.asarray(t_out, float), U_out,
                             list(p.free_names), problem.theta_nominal[p.free], se(I_def), se(I_des), cost_def,
                             cost_des, tgt(I_def) if targets else {}, tgt(I_des) if targets else {}, tunits,
                             solver, baseline, rows, s.limits if s.design in ("trajectory", "sweep") else None,
                             {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust,
-                            sweep_block)
+                            sweep_block, subspace)
+    return design

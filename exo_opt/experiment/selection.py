@@ -234,5 +234,9 @@ def designed_rows(problem) -> np.ndarray:
                 Tj, nj = criteria.target_matrix(f.target_sensitivities(U_val, problem.validation_channels))
                 Ts.append(Tj / max(nj, 1))
             T, n_t = Ts, 1
-    out = optimal(M, fisher.prior, int(sel.count), crit, pool.ok, T, n_t)
+    prior = fisher.prior
+    if crit == "e":   # over the directions the recording informs (criteria module docstring)
+        V = criteria.informed_basis(pool.M[pool.ok].sum(axis=0))
+        M, prior = criteria.reduce(M, V), criteria.reduce(prior, V)
+    out = optimal(M, prior, int(sel.count), crit, pool.ok, T, n_t)
     return base[out.rows]

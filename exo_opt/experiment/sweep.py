@@ -190,7 +190,7 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
                  criterion: str = "d", harmonics: int | None = None, quadrature: int | None = None, T=None,
                  n_target: int = 1, thetas: np.ndarray | None = None, speed_max=None,
                  reach_margin: float = REACH_MARGIN, limit_margin: dict | None = None, between: int = 1,
-                 max_iter: int = 120, print_level: int = 0) -> SweepDesign:
+                 max_iter: int = 120, print_level: int = 0, basis: np.ndarray | None = None) -> SweepDesign:
     """Multi-sine sweep minimizing ``criterion`` of the expected information, every sample
     closing inside the ranges (module docstring).
 
@@ -201,7 +201,9 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
     max(120, 8 H)); T: target matrix (or one per row of ``thetas``); thetas: (R, n_θ)
     linearization points of a robust design [SI]; speed_max: per-input speed limit [SI/s]
     (scalar or list; default the problem sweep's fastest speed per input); reach_margin δ [1];
-    limit_margin m_q by joint kind [rad, m] (default :data:`LIMIT_MARGIN`).
+    limit_margin m_q by joint kind [rad, m] (default :data:`LIMIT_MARGIN`); basis: V (n_free × r)
+    of :func:`.criteria.informed_basis` — the criterion is that of Vᵀ I V (criterion ``e`` over
+    the directions the data inform; None: I itself).
     """
     criteria.check(criterion)
     problem, model, full = fisher.problem, fisher.model, fisher.full_model
@@ -274,8 +276,11 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
     x_s, u_s, z_s = ca.SX.sym("x", pp.n_free), ca.SX.sym("u", len(names)), ca.SX.sym("z", reach.nz)
     Jx, Ju, _, _ = f_sens(x_s, u_s, ca.SX.zeros(0, 1), z_s[keep])
     B = ca.diag(1 / ca.sqrt(sig_c ** 2 + (Ju ** 2) @ (sig_u ** 2))) @ Jx
+    if basis is not None:
+        B = B @ ca.DM(basis)
     info_fun = ca.Function("info_pose", [x_s, u_s, z_s], [ca.vec(B.T @ B)])
-    n_p = pp.n_free
+    prior = criteria.reduce(fisher.prior, basis)
+    n_p = prior.shape[0]
     Isym = ca.SX.sym("I", n_p, n_p)
     crit_funs = {}
 
@@ -331,7 +336,7 @@ def design_sweep(fisher: FisherModel, base: list, duration: float, rate: float, 
             Uq, Zq = closed(th, tg, f"q{j}", margin if local else None, reach_margin if local else 0.0)
             x_lin = ca.DM((th[pp.free] - pp.nominal[pp.free]) / pp.scale)
             Msum = ca.sum2(info_fun.map(G)(ca.repmat(x_lin, 1, G), Uq, Zq))
-            I = ca.DM(fisher.prior) + (n_samples / G) * ca.reshape(Msum, n_p, n_p)
+            I = ca.DM(prior) + (n_samples / G) * ca.reshape(Msum, n_p, n_p)
             cost = cost + crit(Tj)(I) / len(thetas)
         # constraint-only poses between the quadrature times (so the path cannot bulge out
         # between them), then the times of samples that failed the check of a former pass

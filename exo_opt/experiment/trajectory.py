@@ -153,7 +153,7 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
                       criterion: str = "d", harmonics: int = 6, quadrature: int = 150,
                       T: np.ndarray | None = None, n_target: int = 1, margin: float = 1e-2,
                       max_iter: int = 150, print_level: int = 0,
-                      thetas: np.ndarray | None = None) -> TrajectoryDesign:
+                      thetas: np.ndarray | None = None, basis: np.ndarray | None = None) -> TrajectoryDesign:
     """Fourier path minimizing ``criterion`` of the expected information (module docstring).
 
     fisher: the problem's :class:`FisherModel` (model without latent variables);
@@ -161,7 +161,8 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     harmonics H; quadrature G: times the information is integrated on; margin: kept inside
     the ranges [SI] and below the speed limit [SI/s]; thetas: (R, n_θ) full parameter
     vectors [SI] to average the criterion over (robust design; default: ``fisher.theta``
-    only, the local design); T: the target matrix, or one per row of ``thetas``.
+    only, the local design); T: the target matrix, or one per row of ``thetas``; basis: V
+    (n_free × r) of :func:`.criteria.informed_basis`, the criterion is that of Vᵀ I V.
     """
     criteria.check(criterion)
     model, problem = fisher.model, fisher.problem
@@ -182,7 +183,8 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
     # per-sample weighted information at the linearization point (SX, mapped over G)
     f = sensitivity_function(model, problem, fisher.fit_outputs)
     pp = problem.params
-    n_p = pp.n_free
+    prior = criteria.reduce(fisher.prior, basis)
+    n_p = prior.shape[0]
     thetas = np.atleast_2d(fisher.theta if thetas is None else np.asarray(thetas, float))
     Ts = list(T) if isinstance(T, (list, tuple)) else [T] * len(thetas)
     if len(Ts) != len(thetas):
@@ -200,9 +202,11 @@ def design_trajectory(fisher: FisherModel, limits: Limits, duration: float, n_sa
         Jx, Ju, _, _ = f(x_lin, u, ca.SX.zeros(0, 1), ca.SX.zeros(0, 1))
         w = 1 / ca.sqrt(sig_c ** 2 + (Ju ** 2) @ (sig_u ** 2))
         B = ca.diag(w) @ Jx
+        if basis is not None:
+            B = B @ ca.DM(basis)
         m_fun = ca.Function("info_sample", [u], [ca.vec(B.T @ B)])
         Msum = ca.sum2(m_fun.map(quadrature)(Ug))
-        I = ca.DM(fisher.prior) + (n_samples / quadrature) * ca.reshape(Msum, n_p, n_p)
+        I = ca.DM(prior) + (n_samples / quadrature) * ca.reshape(Msum, n_p, n_p)
         infos.append(I)
         key = id(Tj)
         if key not in crits:
