@@ -15,11 +15,16 @@ designed rows and on random rows; estimates' spread against the predicted standa
     python examples/experiment_design_study.py finger --runs 100
     python examples/experiment_design_study.py arm-bound --offsets 0 2 5 10 --data DEV.csv
     python examples/experiment_design_study.py finger-sweep --runs 100 --duration 40
+    python examples/experiment_design_study.py finger-sweep --runs 30 --duration 40 --at out/finger/result.json
 
 finger-sweep: design the sweep itself (exo-opt design-experiment --duration 40s: a multi-sine
 whose every sample closes inside the joint ranges), then the Yun Monte Carlo (fresh noise and
 ruler guess each run, 50 random samples) on the problem's own sweep and on the designed one;
-median validation RMS, the runs' spread against the predicted standard errors.
+median validation RMS, the runs' spread against the predicted standard errors. ``--at
+RESULT.json`` (a calibration of the problem, ``exo-opt calibrate problems/finger_calibration.toml
+--out out/finger``): the sequential design, linearized at that calibrated geometry instead of the
+nominal one, and the spread is also compared with the prediction at that geometry (what the
+design can know).
 
 arm-bound: how narrow can the elbow l0 intervals get at all? At geometries whose only change
 from the nominal is the elbow-plane offset s = P_E.y + P_F.y − P_U.y (set through P_F.y), the
@@ -183,8 +188,9 @@ def _spread(x: np.ndarray) -> np.ndarray:
 
 
 def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", seed: int = 0,
-                 robust: int = 0) -> dict:
-    """Finger sweep study (module docstring): default vs designed sweep, same Monte Carlo."""
+                 robust: int = 0, at: str | None = None) -> dict:
+    """Finger sweep study (module docstring): default vs designed sweep, same Monte Carlo;
+    ``at``: a calibration result.json to linearize the design at (sequential design)."""
     import dataclasses
     import sys
 
@@ -195,7 +201,7 @@ def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", 
 
     task = load_problem(ROOT / "problems" / "finger_calibration.toml")
     design = design_experiment(task, ExperimentSettings(criterion=criterion, design="sweep", duration=duration,
-                                                        robust=robust))
+                                                        robust=robust), at=Path(at) if at else None)
     sw = design.sweep
     designed = dataclasses.replace(task, synthetic=dataclasses.replace(
         task.synthetic, recorded=(sw["duration"], sw["rate"], tuple(sw["inputs"]))))
@@ -210,13 +216,18 @@ def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", 
         pb = tk.problem(None, 0)
         n = pb.selection.n_selected(pb.data.n)
         preds = {}
-        for at, th in (("truth", pb.theta_truth), ("nominal", pb.theta_nominal)):
+        points = [("truth", pb.theta_truth), ("nominal", pb.theta_nominal)]
+        if at:
+            from exo_opt.experiment.design import linearization_point
+
+            points.append(("design_point", linearization_point(pb, Path(at))))
+        for where, th in points:
             # expected information of n random rows of the recording, linearized at the true
             # geometry (what the Monte Carlo spread should match) and at the nominal one (design time)
             fm = FisherModel(pb, task.model, theta=th)
             pool = fm.pool(pb.input_matrix(pb.data))
             I = fm.information(pool, np.full(pool.B.shape[0], n / pool.B.shape[0]) * pool.ok)
-            preds[at] = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
+            preds[where] = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
         pred = preds["truth"]
         mc = monte_carlo_noise(tk, None, runs, seed, progress=lambda r, e, v, v0: print(
             name, r, " ".join(f"{x:.6g}" for x in np.degrees(v)), file=sys.stderr, flush=True))
@@ -230,6 +241,11 @@ def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", 
                      "predicted_se_at_nominal_mm": dict(zip(mc["names"], (preds["nominal"] * 1e3).round(4).tolist())),
                      "spread_over_predicted_at_nominal": dict(zip(mc["names"],
                                                                   (spread / preds["nominal"]).round(3).tolist()))}
+        if at:
+            out[name]["predicted_se_at_design_point_mm"] = dict(zip(mc["names"],
+                                                                    (preds["design_point"] * 1e3).round(4).tolist()))
+            out[name]["spread_over_predicted_at_design_point"] = dict(zip(
+                mc["names"], (spread / preds["design_point"]).round(3).tolist()))
     return out
 
 
@@ -245,13 +261,14 @@ def main(argv=None):
     ap.add_argument("--samples", nargs="+", default=["problem", "all"])
     ap.add_argument("--criterion", default="d")
     ap.add_argument("--rows", nargs="+", default=["designed", "random"], help="finger: which fit rows")
+    ap.add_argument("--at", help="finger-sweep: calibration result.json to linearize the design at (sequential)")
     ap.add_argument("--robust", type=int, default=0,
                     help="pseudo-Bayesian design over this many prior draws (0: local design)")
     a = ap.parse_args(argv)
     if a.which == "arm-bound":
         out = arm_bound(a.offsets, a.data)
     elif a.which == "finger-sweep":
-        out = finger_sweep(a.runs, a.duration, a.criterion, robust=a.robust)
+        out = finger_sweep(a.runs, a.duration, a.criterion, robust=a.robust, at=a.at)
     elif a.which == "arm":
         out = arm(a.geometries, a.data, a.samples, design_settings={"robust": a.robust, "criterion": a.criterion})
     else:

@@ -1,4 +1,4 @@
-"""``exo-opt design-experiment PROBLEM.toml --out DIR [--duration S] [--samples N] [--criterion d|a|e|target] [--robust R] [--design trajectory|samples|sweep]``.
+"""``exo-opt design-experiment PROBLEM.toml --out DIR [--duration S] [--samples N] [--criterion d|a|e|target] [--robust R] [--design trajectory|samples|sweep] [--at RESULT.json]``.
 
 Plans the recording of a calibration problem file (:mod:`exo_opt.experiment.design`):
 writes ``DIR/trajectory.csv`` (``t`` and the model's input columns, inside the limits),
@@ -7,7 +7,8 @@ default excitation) and figures; prints a summary. Closed chains given ``--durat
 ``--design sweep``): the multi-sine sweep of the synthetic recording, every sample closing
 inside the joint ranges, also written as ``DIR/sweep.toml`` (``[data.synthetic] sweep_file``). ``--robust R``: pseudo-Bayesian design,
 the criterion averaged over R draws of the parameters from the problem's prior (fixed seed).
-Exit 0, or 2 with one line on user error.
+``--at RESULT.json``: sequential design, linearized at the parameters of a calibration's result
+instead of the nominal ones. Exit 0, or 2 with one line on user error.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ def run(args) -> int:
     out = Path(args.out)
     if (out / "experiment.json").exists():
         raise ProblemError(f"{out}: already holds an experiment.json; choose a new --out directory")
-    design = design_experiment(task, settings, Path(args.data) if args.data else None, args.seed)
+    design = design_experiment(task, settings, Path(args.data) if args.data else None, args.seed,
+                               at=Path(args.at) if args.at else None)
     design.write(out)
     print(design.summary())
     print(f"wrote {out / 'trajectory.csv'} and {out / 'experiment.json'}")
@@ -66,6 +68,9 @@ def register(sub) -> None:
                    help="pseudo-Bayesian design: average the criterion over R draws of the parameters from the "
                         "problem's prior (fixed seed; default 0: local design at the nominal values)")
     p.add_argument("--limits", metavar="TOML", help="file with a [limits] table (a bench spec)")
+    p.add_argument("--at", metavar="RESULT.json",
+                   help="sequential design: linearize at the parameters of this calibration result.json "
+                        "(exo-opt calibrate) instead of the nominal values")
     p.add_argument("--data", help="recording (CSV) replacing the problem's own data (the default excitation)")
     p.add_argument("--seed", type=int, default=0, help="seed of the problem's synthetic data")
     p.set_defaults(func=run)

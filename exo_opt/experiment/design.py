@@ -32,6 +32,11 @@ order there) still shapes the design. experiment.json then has a ``robust`` bloc
 mean criterion and the RMS over the draws of the predicted 95 % half-widths, default vs
 designed.
 
+Sequential design (``at``, ``--at RESULT.json``): the information, the closure constraints of a
+sweep and the predictions are linearized at the parameters of a calibration's result.json
+(:func:`linearization_point`) instead of the nominal θ₀ — the design of the next recording once
+one calibration has moved the geometry; experiment.json gets ``linearized_at``.
+
 Predictions use the Fisher information at the nominal θ₀ (:mod:`.fisher`): for the default
 excitation the expected information of the problem's own selection (``random``/``uniform``
 count of N rows: count/N of the whole recording's information; ``all``: all rows), for the
@@ -116,6 +121,7 @@ class ExperimentDesign:
     robust: dict = field(default_factory=dict)
     sweep: dict = field(default_factory=dict)
     subspace: dict = field(default_factory=dict)   # criterion e: the directions it is taken over
+    linearized_at: dict = field(default_factory=dict)   # sequential design: {"file", "parameters"}
 
     def to_json(self) -> dict:
         def block(se):
@@ -148,6 +154,10 @@ class ExperimentDesign:
         }
         if self.baseline:
             out["baseline"] = self.baseline
+        if self.linearized_at:
+            out["linearized_at"] = self.linearized_at
+            out["units"].update({f"linearized_at.parameters.{n}": unit_label(self.units.get(n, ""))
+                                 for n in self.names})
         if self.robust:
             out["robust"] = self.robust
             out["units"].update({f"robust.half_width_95_rms.{n}": unit_label(self.units.get(n, ""))
@@ -178,6 +188,9 @@ class ExperimentDesign:
         if self.subspace:
             lines.append(f"  criterion e over the {self.subspace['dimension']} directions the data inform "
                          f"(left out, no data inform them: {'; '.join(self.subspace['left_out'])})")
+        if self.linearized_at:
+            lines.append(f"  linearized at the calibrated parameters of {self.linearized_at['file']} "
+                         f"(intervals about them)")
         if self.robust:
             rc = self.robust["criterion"]
             lines.append(f"  robust criterion (mean over {self.robust['draws']} prior draws of θ): "
@@ -185,7 +198,8 @@ class ExperimentDesign:
         if self.sweep:
             c = self.sweep["closure"]
             lines.append(f"  sweep {self.sweep['duration']:g} s at {self.sweep['rate']:g} Hz: {c['closed']} of "
-                         f"{c['rows']} samples close inside the joint ranges at the nominal geometry")
+                         f"{c['rows']} samples close inside the joint ranges at the "
+                         f"{'calibrated (--at)' if self.linearized_at else 'nominal'} geometry")
         if self.baseline:
             lines.append(f"  greedy D-optimal baseline: criterion {self.baseline['criterion']:.4g}, "
                          f"{self.baseline['time_s']:.2f} s")
@@ -370,13 +384,54 @@ def _path_information(task, fisher, U: np.ndarray, n: int, what: str):
     return pool, fisher.information(pool, np.full(N, min(n, N) / N))
 
 
+def linearization_point(problem, path: Path) -> np.ndarray:
+    """The full θ [SI] of a calibration result.json (``exo-opt calibrate``): the problem's nominal
+    θ₀ with every free component replaced by the file's ``parameter_components`` value. A
+    missing or malformed file, an unknown component, a free component without a value, or a
+    value outside its bounds is a one-line error naming the file."""
+    import json
+
+    from exo_opt.errors import InputFileError, UnknownName
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(str(path), "file not found (expected the result.json of exo-opt calibrate)")
+    try:
+        res = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise InputFileError(str(path), f"not JSON ({type(exc).__name__}); expected the result.json of "
+                                        f"exo-opt calibrate") from None
+    comps = res.get("parameter_components") if isinstance(res, dict) else None
+    if not isinstance(comps, dict) or not comps:
+        raise InputFileError(str(path), "no 'parameter_components' table; expected the result.json of "
+                                        "exo-opt calibrate")
+    p = problem.params
+    th = np.array(problem.theta_nominal, float).copy()
+    for k, v in comps.items():
+        if k not in p.names:
+            raise UnknownName("parameter", k, list(p.free_names), where=str(path))
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ProblemError(f"{path}: parameter_components {k} must be a finite number, got {v!r}")
+        i = p.names.index(k)
+        if not p.lower[i] <= v <= p.upper[i]:
+            raise ProblemError(f"{path}: {k} = {v:g} lies outside its bounds [{p.lower[i]:g}, {p.upper[i]:g}] "
+                               f"{p.units[i]} of {problem.name}")
+        th[i] = float(v)
+    missing = [n for n in p.free_names if n not in comps]
+    if missing:
+        raise ProblemError(f"{path}: no value for {', '.join(missing)} (free parameters of {problem.name})")
+    return th
+
+
 def design_experiment(task, settings: ExperimentSettings | None = None, data: Path | None = None,
-                      seed: int = 0) -> ExperimentDesign:
-    """Design the experiment of a loaded calibration problem file (module docstring)."""
+                      seed: int = 0, at: Path | None = None) -> ExperimentDesign:
+    """Design the experiment of a loaded calibration problem file (module docstring); ``at``: a
+    calibration result.json to linearize at (sequential design) instead of the nominal θ₀."""
     t_start = time.perf_counter()
     s = resolve_settings(task, settings or ExperimentSettings())
     problem = task.problem(data, seed)
-    fisher = FisherModel(problem, task.model)
+    theta_lin = linearization_point(problem, at) if at is not None else None
+    fisher = FisherModel(problem, task.model, theta=theta_lin)
     p = problem.params
     n = int(s.samples if s.samples is not None else problem.selection.n_selected(problem.data.n))
     if n < 1:
@@ -468,7 +523,8 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                        "reach_margin": sw.reach_margin, "limit_margin": sw.limit_margin,
                        "closure": {"rows": int(len(sw.t)), "closed": int(pool.ok.sum()),
                                    "what": "samples of the designed sweep whose loops close with every joint inside "
-                                           "its range at the nominal geometry (the model's numeric closure)"},
+                                           f"its range at the {'calibrated (--at)' if theta_lin is not None else 'nominal'} "
+                                           "geometry (the model's numeric closure)"},
                        "what": "u_i(t) = center + sum_h amplitude_h sin(2 pi frequency_h t + phase_h); "
                                "[data.synthetic] sweep_file = sweep.toml records it"}
     else:
@@ -528,9 +584,13 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                     "what": "parameter combinations no data of the default excitation inform (eigenvalue of its "
                             "data information below 1e-9 x the largest); they keep the prior whatever the design"}
     design = ExperimentDesign(task.name, s.design, s.criterion, n, columns, np.asarray(t_out, float), U_out,
-                            list(p.free_names), problem.theta_nominal[p.free], se(I_def), se(I_des), cost_def,
+                            list(p.free_names), fisher.theta[p.free], se(I_def), se(I_des), cost_def,
                             cost_des, tgt(I_def) if targets else {}, tgt(I_des) if targets else {}, tunits,
                             solver, baseline, rows, s.limits if s.design in ("trajectory", "sweep") else None,
                             {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust,
                             sweep_block, subspace)
+    if theta_lin is not None:
+        design.linearized_at = {"file": str(at), "parameters": dict(zip(p.free_names, map(float, theta_lin[p.free]))),
+                                "what": "information, closure constraints and predicted intervals linearized at "
+                                        "these calibrated parameters instead of the nominal ones"}
     return design
