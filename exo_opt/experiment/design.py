@@ -32,6 +32,11 @@ order there) still shapes the design. experiment.json then has a ``robust`` bloc
 mean criterion and the RMS over the draws of the predicted 95 % half-widths, default vs
 designed.
 
+Sequential design (``at``, ``--at RESULT.json``): the information, the closure constraints of a
+sweep and the predictions are linearized at the parameters of a calibration's result.json
+(:func:`linearization_point`) instead of the nominal θ₀ — the design of the next recording once
+one calibration has moved the geometry; experiment.json gets ``linearized_at``.
+
 Predictions use the Fisher information at the nominal θ₀ (:mod:`.fisher`): for the default
 excitation the expected information of the problem's own selection (``random``/``uniform``
 count of N rows: count/N of the whole recording's information; ``all``: all rows), for the
@@ -115,6 +120,8 @@ class ExperimentDesign:
     prior_std: np.ndarray | None = None
     robust: dict = field(default_factory=dict)
     sweep: dict = field(default_factory=dict)
+    subspace: dict = field(default_factory=dict)   # criterion e: the directions it is taken over
+    linearized_at: dict = field(default_factory=dict)   # sequential design: {"file", "parameters"}
 
     def to_json(self) -> dict:
         def block(se):
@@ -128,7 +135,9 @@ class ExperimentDesign:
             "criterion": {"name": self.criterion, "default": self.cost_default, "designed": self.cost_designed,
                           "meaning": {"d": "-log det I", "a": "tr I^-1 (prior-scaled units)",
                                       "e": "-lambda_min(I)", "target": "mean target variance / sigma^2"}
-                          [self.criterion]},
+                          [self.criterion] if not self.subspace else
+                          "-lambda_min(V^T I V), V an orthonormal basis of the directions the default "
+                          "excitation's data inform", **({"subspace": self.subspace} if self.subspace else {})},
             "samples": int(self.samples),
             "parameters": {"default": block(self.se_default), "designed": block(self.se_designed)},
             "rests_on_prior": {"default": self.rests_on_prior(self.se_default),
@@ -145,6 +154,10 @@ class ExperimentDesign:
         }
         if self.baseline:
             out["baseline"] = self.baseline
+        if self.linearized_at:
+            out["linearized_at"] = self.linearized_at
+            out["units"].update({f"linearized_at.parameters.{n}": unit_label(self.units.get(n, ""))
+                                 for n in self.names})
         if self.robust:
             out["robust"] = self.robust
             out["units"].update({f"robust.half_width_95_rms.{n}": unit_label(self.units.get(n, ""))
@@ -172,6 +185,12 @@ class ExperimentDesign:
         lines = [f"experiment design for '{self.problem_name}': {self.design}, criterion {self.criterion}, "
                  f"{self.samples} samples",
                  f"  criterion (dimensionless): default {self.cost_default:.4g} -> designed {self.cost_designed:.4g}"]
+        if self.subspace:
+            lines.append(f"  criterion e over the {self.subspace['dimension']} directions the data inform "
+                         f"(left out, no data inform them: {'; '.join(self.subspace['left_out'])})")
+        if self.linearized_at:
+            lines.append(f"  linearized at the calibrated parameters of {self.linearized_at['file']} "
+                         f"(intervals about them)")
         if self.robust:
             rc = self.robust["criterion"]
             lines.append(f"  robust criterion (mean over {self.robust['draws']} prior draws of θ): "
@@ -179,7 +198,8 @@ class ExperimentDesign:
         if self.sweep:
             c = self.sweep["closure"]
             lines.append(f"  sweep {self.sweep['duration']:g} s at {self.sweep['rate']:g} Hz: {c['closed']} of "
-                         f"{c['rows']} samples close inside the joint ranges at the nominal geometry")
+                         f"{c['rows']} samples close inside the joint ranges at the "
+                         f"{'calibrated (--at)' if self.linearized_at else 'nominal'} geometry")
         if self.baseline:
             lines.append(f"  greedy D-optimal baseline: criterion {self.baseline['criterion']:.4g}, "
                          f"{self.baseline['time_s']:.2f} s")
@@ -364,13 +384,54 @@ def _path_information(task, fisher, U: np.ndarray, n: int, what: str):
     return pool, fisher.information(pool, np.full(N, min(n, N) / N))
 
 
+def linearization_point(problem, path: Path) -> np.ndarray:
+    """The full θ [SI] of a calibration result.json (``exo-opt calibrate``): the problem's nominal
+    θ₀ with every free component replaced by the file's ``parameter_components`` value. A
+    missing or malformed file, an unknown component, a free component without a value, or a
+    value outside its bounds is a one-line error naming the file."""
+    import json
+
+    from exo_opt.errors import InputFileError, UnknownName
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(str(path), "file not found (expected the result.json of exo-opt calibrate)")
+    try:
+        res = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise InputFileError(str(path), f"not JSON ({type(exc).__name__}); expected the result.json of "
+                                        f"exo-opt calibrate") from None
+    comps = res.get("parameter_components") if isinstance(res, dict) else None
+    if not isinstance(comps, dict) or not comps:
+        raise InputFileError(str(path), "no 'parameter_components' table; expected the result.json of "
+                                        "exo-opt calibrate")
+    p = problem.params
+    th = np.array(problem.theta_nominal, float).copy()
+    for k, v in comps.items():
+        if k not in p.names:
+            raise UnknownName("parameter", k, list(p.free_names), where=str(path))
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ProblemError(f"{path}: parameter_components {k} must be a finite number, got {v!r}")
+        i = p.names.index(k)
+        if not p.lower[i] <= v <= p.upper[i]:
+            raise ProblemError(f"{path}: {k} = {v:g} lies outside its bounds [{p.lower[i]:g}, {p.upper[i]:g}] "
+                               f"{p.units[i]} of {problem.name}")
+        th[i] = float(v)
+    missing = [n for n in p.free_names if n not in comps]
+    if missing:
+        raise ProblemError(f"{path}: no value for {', '.join(missing)} (free parameters of {problem.name})")
+    return th
+
+
 def design_experiment(task, settings: ExperimentSettings | None = None, data: Path | None = None,
-                      seed: int = 0) -> ExperimentDesign:
-    """Design the experiment of a loaded calibration problem file (module docstring)."""
+                      seed: int = 0, at: Path | None = None) -> ExperimentDesign:
+    """Design the experiment of a loaded calibration problem file (module docstring); ``at``: a
+    calibration result.json to linearize at (sequential design) instead of the nominal θ₀."""
     t_start = time.perf_counter()
     s = resolve_settings(task, settings or ExperimentSettings())
     problem = task.problem(data, seed)
-    fisher = FisherModel(problem, task.model)
+    theta_lin = linearization_point(problem, at) if at is not None else None
+    fisher = FisherModel(problem, task.model, theta=theta_lin)
     p = problem.params
     n = int(s.samples if s.samples is not None else problem.selection.n_selected(problem.data.n))
     if n < 1:
@@ -384,7 +445,13 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     T, n_t = (criteria.target_matrix(fisher.target_sensitivities(U_val, targets)) if targets else (None, 1))
     if s.criterion == "target" and not targets:
         raise ProblemError(f"{task.path}: the target criterion needs validation channels (use = \"validate\")")
-    cost_def = float(criteria.cost(s.criterion, I_def, T, n_t))
+    # criterion e: over the directions the default excitation informs (criteria module docstring)
+    V_e = criteria.informed_basis(I_def - fisher.prior) if s.criterion == "e" else None
+
+    def crit_cost(I, Tm=T, nt=n_t) -> float:
+        return float(criteria.cost(s.criterion, criteria.reduce(I, V_e), Tm, nt))
+
+    cost_def = crit_cost(I_def)
     columns = [inp.column for inp in problem.inputs]
     baseline, rows, sweep_block = {}, None, {}
     # robust (pseudo-Bayesian) design: the same information at prior draws θ_j
@@ -405,18 +472,19 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
             # (its B_k is zero); the candidates are the poses usable at θ₀
             pools = [fj.pool(U_def) for fj in fishers]
             M_design, T_design, n_design = np.stack([pj.M for pj in pools]), Ts, 1
+        M_design, prior_design = criteria.reduce(M_design, V_e), criteria.reduce(fisher.prior, V_e)
         if n > int(usable.sum()):
             raise ProblemError(f"{task.path}: the candidate pool (the recording, {int(usable.sum())} usable "
                                f"rows) is smaller than the {n} samples to select")
         t0 = time.perf_counter()
-        sel = selection.optimal(M_design, fisher.prior, n, s.criterion, usable, T_design, n_design)
+        sel = selection.optimal(M_design, prior_design, n, s.criterion, usable, T_design, n_design)
         t_design = time.perf_counter() - t0
         t0 = time.perf_counter()
         greedy = selection.greedy(pool_def.M, fisher.prior, n, "d", pool_def.ok)
         t_greedy = time.perf_counter() - t0
         I_g = fisher.prior + pool_def.M[greedy.rows].sum(axis=0)
         baseline = {"method": greedy.method + " (FIGAROH-style)", "time_s": t_greedy,
-                    "criterion": float(criteria.cost(s.criterion, I_g, T, n_t)),
+                    "criterion": crit_cost(I_g),
                     "half_width_95": {nm: float(Z95 * v) for nm, v in
                                       zip(p.free_names, np.sqrt(np.maximum(np.diag(fisher.covariance(I_g)), 0)) * p.scale)}}
         rows = sel.rows
@@ -435,7 +503,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
         sw = design_sweep(fisher, list(syn.sweep), s.duration, syn.rate, n, s.criterion, harmonics=s.harmonics,
                           T=Ts if s.robust else T, n_target=1 if s.robust else n_t, thetas=draws,
                           speed_max=(s.limits.speed_max if s.limits is not None and np.isfinite(s.limits.speed_max)
-                                     else None))
+                                     else None), basis=V_e)
         t_design = time.perf_counter() - t0
         pool, I_des = _path_information(task, fisher, sw.U, n, "sweep")
         t_out, U_out = sw.t, sw.U
@@ -455,7 +523,8 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                        "reach_margin": sw.reach_margin, "limit_margin": sw.limit_margin,
                        "closure": {"rows": int(len(sw.t)), "closed": int(pool.ok.sum()),
                                    "what": "samples of the designed sweep whose loops close with every joint inside "
-                                           "its range at the nominal geometry (the model's numeric closure)"},
+                                           f"its range at the {'calibrated (--at)' if theta_lin is not None else 'nominal'} "
+                                           "geometry (the model's numeric closure)"},
                        "what": "u_i(t) = center + sum_h amplitude_h sin(2 pi frequency_h t + phase_h); "
                                "[data.synthetic] sweep_file = sweep.toml records it"}
     else:
@@ -464,14 +533,14 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
         t0 = time.perf_counter()
         traj = design_trajectory(fisher, s.limits, s.duration, n, s.criterion, harmonics=s.harmonics,
                                  T=Ts if s.robust else T, n_target=1 if s.robust else n_t,
-                                 thetas=draws)
+                                 thetas=draws, basis=V_e)
         t_design = time.perf_counter() - t0
         pool, I_des = _path_information(task, fisher, traj.U, n, "path")
         t_out, U_out = traj.t, traj.U
         solver = {"method": f"IPOPT, Fourier path, {s.harmonics} harmonics", "time_s": t_design,
                   "iterations": traj.iterations, "status": traj.status, "success": traj.success,
                   "criterion_start": traj.cost_start}
-    cost_des = float(criteria.cost(s.criterion, I_des, T, n_t))
+    cost_des = crit_cost(I_des)
     robust = {}
     if s.robust:
         w_def = default_weights(problem, problem.data.n)
@@ -486,7 +555,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                 I_des_r.append(fj.information(pt, np.full(len(t_out), min(n, len(t_out)) / len(t_out)) * pt.ok))
 
         def mean_cost(Is):
-            return float(np.mean([criteria.cost(s.criterion, I, Tj, 1) for I, Tj in zip(Is, Ts)]))
+            return float(np.mean([crit_cost(I, Tj, 1) for I, Tj in zip(Is, Ts)]))
 
         def hw_rms(Is):
             se = np.array([p.scale * np.sqrt(np.maximum(np.diag(fisher.covariance(I)), 0.0)) for I in Is])
@@ -505,9 +574,23 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     tunits = {c.column: ("rad" if c.output in problem.model.angle_outputs or c.output in
                          getattr(task.model, "angle_outputs", []) else "m") for c in targets}
     solver["total_time_s"] = time.perf_counter() - t_start
-    return ExperimentDesign(task.name, s.design, s.criterion, n, columns, np.asarray(t_out, float), U_out,
-                            list(p.free_names), problem.theta_nominal[p.free], se(I_def), se(I_des), cost_def,
+    subspace = {}
+    if V_e is not None:
+        from exo_opt.calibration.identifiability import combination_text, rref
+
+        null = criteria.uninformed(I_def - fisher.prior)
+        subspace = {"dimension": int(V_e.shape[1]), "of": int(p.n_free),
+                    "left_out": [combination_text(r, list(p.free_names)) for r in rref((null * p.scale[:, None]).T)],
+                    "what": "parameter combinations no data of the default excitation inform (eigenvalue of its "
+                            "data information below 1e-9 x the largest); they keep the prior whatever the design"}
+    design = ExperimentDesign(task.name, s.design, s.criterion, n, columns, np.asarray(t_out, float), U_out,
+                            list(p.free_names), fisher.theta[p.free], se(I_def), se(I_des), cost_def,
                             cost_des, tgt(I_def) if targets else {}, tgt(I_des) if targets else {}, tunits,
                             solver, baseline, rows, s.limits if s.design in ("trajectory", "sweep") else None,
                             {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust,
-                            sweep_block)
+                            sweep_block, subspace)
+    if theta_lin is not None:
+        design.linearized_at = {"file": str(at), "parameters": dict(zip(p.free_names, map(float, theta_lin[p.free]))),
+                                "what": "information, closure constraints and predicted intervals linearized at "
+                                        "these calibrated parameters instead of the nominal ones"}
+    return design
