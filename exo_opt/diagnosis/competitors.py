@@ -13,7 +13,8 @@ step away from it:
   one wider play) explain a recording equally in many proportions.
 
 Each is fitted (warm start from B and a start at c's typical magnitude) and evaluated with
-the plant's exact simulation at the full rate. A competitor A **explains the recording
+the plant's exact simulation at the full rate, then polished there (:func:`polish`) unless
+no polish could bring it within the margin (:func:`polish_could_matter`). A competitor A **explains the recording
 equally** when all of these hold (noise-floor units σ_c per channel, N samples):
 
 * its residual is within ``explained_ratio`` σ on every channel;
@@ -165,6 +166,37 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_nfev: int = 60) -> Fit:
     return new
 
 
+def polish_could_matter(plant: Plant, fitter: Fitter, best: Fit, fit: Fit, margin: float,
+                        safety: float = 100.0) -> bool:
+    """Whether polishing ``fit`` (:func:`polish`) could make it an equal explanation beside
+    ``best``. A polish lowers χ² by about what one Gauss–Newton step on the full-rate
+    objective predicts, Δ = gᵀ(JᵀJ + W_p²)⁻¹g with g = Jᵀr − W_p²(θ − off) (J the fit's
+    smooth-chain Jacobian interpolated to the full rate, r the exact weighted residuals,
+    :meth:`~exo_opt.diagnosis.fitting.Fitter.scores`; W_p the prior weights). A competitor
+    whose χ² lowered by ``safety`` × Δ still fails the likelihood test,
+    n_eff log((χ² − safety·Δ)/χ²_B) > m, is taken to fail it polished too, and its polish is
+    skipped. Measured on the bench's 20 k recording (every competitor of backlash + delay):
+    the actual drop was 0.85–1.35 Δ near an optimum and 13 Δ for a fit far from one (offset
+    + delay, χ² 6.0·10⁶ against 4.1·10⁴), hence the factor 100."""
+    if not fit.theta or fit.chi2 <= best.chi2:
+        return True
+    defaults = plant.parameter_defaults([fx.create(n) for n in fit.names])
+    x = np.array([fit.theta[d.name] for d in defaults])
+    finite = np.array([np.isfinite(d.std) and d.std > 0 for d in defaults])
+    w2 = np.where(finite, 1.0 / np.array([d.std if f else 1.0 for d, f in zip(defaults, finite)]) ** 2, 0.0)
+    S, JtJ, _ = fitter.scores(fit)
+    g = S.sum(axis=0) - w2 * (x - np.array([d.nominal for d in defaults]))
+    H = JtJ + np.diag(w2)
+    scale = np.sqrt(np.maximum(np.diag(H), 1e-300))
+    step = np.linalg.lstsq(H / np.outer(scale, scale), g / scale, rcond=1e-12)[0] / scale
+    drop = max(float(g @ step), 0.0)
+    lowest = fit.chi2 - safety * drop
+    if lowest <= best.chi2:
+        return True
+    ne = min(best.n_eff, fit.n_eff)
+    return ne * np.log(lowest / max(best.chi2, 1e-300)) <= margin
+
+
 def _activity(plant: Plant, fitter: Fitter, fit: Fit, sigma: dict, ratio: float) -> dict[str, float]:
     """S of switching each effect of ``fit`` off (the others at their fitted values)."""
     pred = {c: fitter.rec[c] - fit.residuals[c] for c in plant.channels}
@@ -228,7 +260,8 @@ def fit_competitors(plant: Plant, fitter: Fitter, best: Fit, close: list[str], t
         old = known.get(tuple(canonical(names)))
         if old is not None and old.chi2 < f.chi2:
             f = old
-        f = polish(plant, fitter, f)
+        if polish_could_matter(plant, fitter, best, f, margin):
+            f = polish(plant, fitter, f)
         out.append(assess(plant, fitter, best, f, sigma, margin, explained_ratio, activity_chi2))
     return out
 
