@@ -302,12 +302,15 @@ class CalibrationProblem:
                 raise ProblemError(f"{self.name}: solver method 'lm' needs a problem without constraints or latent "
                                    "variables; valid for this one: ipopt")
             J = ca.jacobian(r_data, x)
-            rj = ca.Function("calib_lm_rj", [x, par], [r_data, J])
-            # the Gauss-Newton terms (½‖r‖², Jᵀr, JᵀJ) and the cost reduced inside CasADi: only
-            # n_θ² numbers come back to numpy per iteration, not the n_r × n_θ Jacobian
-            xm, pm = ca.MX.sym("x", p.n_free), ca.MX.sym("p", par.numel())
-            rm, Jm = rj(xm, pm)
-            gn = ca.Function("calib_lm_gn", [xm, pm], [0.5 * ca.dot(rm, rm), ca.mtimes(Jm.T, rm), ca.mtimes(Jm.T, Jm)])
+            # the data parts are separate arguments: U and Y stay the same for every row
+            # selection of a trajectory model, only the weights W change (see _lm_data)
+            data = [ca.vec(U), ca.vec(A), ca.vec(Y), ca.vec(W)]
+            rj = ca.Function("calib_lm_rj", [x, *data], [r_data, J])
+            # the Gauss-Newton terms (½‖r‖², Jᵀr, JᵀJ) reduced inside CasADi: only n_θ² numbers
+            # come back to numpy per iteration, not the n_r × n_θ Jacobian
+            xm, dm = ca.MX.sym("x", p.n_free), [ca.MX.sym(f"d{k}", d.numel()) for k, d in enumerate(data)]
+            rm, Jm = rj(xm, *dm)
+            gn = ca.Function("calib_lm_gn", [xm, *dm], [0.5 * ca.dot(rm, rm), ca.mtimes(Jm.T, rm), ca.mtimes(Jm.T, Jm)])
             lm = {"rj": rj, "gn": gn, "prior": pw}
             self._nlp = {"solver": None, "lm": lm, "lbx": lbx, "ubx": ubx, "ng": 0, "N": N, "rows": rows, "nz": 0,
                          "projected": None, "jac_builder": jac}
@@ -394,6 +397,7 @@ class CalibrationProblem:
             other.fit_channels = [c for c in other.channels if c.use == "fit"]
             other.validation_channels = [c for c in other.channels if c.use == "validate"]
         other.__dict__.pop("_prep", None)
+        other.__dict__.pop("_dm", None)
         other.__dict__.pop("_pred", None)
         other.token = uuid.uuid4().hex
         other._check_data(False)
@@ -404,6 +408,7 @@ class CalibrationProblem:
         state["_nlp"] = None
         state.pop("_pred", None)
         state.pop("_prep", None)
+        state.pop("_dm", None)
         return state
 
     # ------------------------------------------------------------------ data
@@ -451,18 +456,24 @@ class CalibrationProblem:
             starts[skey] = (m.auxiliary(theta_start, U_all), m.latent_guess(theta_start, U_all))
         return (U_all, Y_all, W, *starts[skey])
 
-    def _par_dm(self, rows: np.ndarray, A: np.ndarray, mu: np.ndarray) -> ca.DM:
-        """The solver's parameter vector (U, A, Y, W, μ) as a CasADi DM, for rows already
-        :meth:`_prepare`-d, converted once per (rows, A, μ): a 40 000-entry conversion costs
-        milliseconds, more than a Gauss-Newton iteration."""
-        U_all, Y_all, W, _, dm = self._prep[rows.tobytes()]
-        key = (A.tobytes(), np.asarray(mu, dtype=float).tobytes())
-        if key not in dm:
-            if len(dm) > 4:
-                dm.clear()
-            dm[key] = ca.DM(np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
-                                            W.ravel(order="F"), mu]))
-        return dm[key]
+    def _lm_data(self, rows: np.ndarray, A: np.ndarray) -> list:
+        """The data arguments (U, A, Y, W) of the ``lm`` functions as CasADi DMs, for rows
+        already :meth:`_prepare`-d, each converted once (a 40 000-entry conversion costs
+        milliseconds, more than a Gauss–Newton iteration): U and Y once per problem for a
+        trajectory model (once per rows for a pointwise one), W once per rows, A per start."""
+        U_all, Y_all, W, _, _ = self._prep[rows.tobytes()]
+        cache = self.__dict__.setdefault("_dm", {})
+        if len(cache) > 16:
+            cache.clear()
+        same = rows.tobytes() if self.model.pointwise else b""
+
+        def dm(name, key, arr):
+            if (name, key) not in cache:
+                cache[(name, key)] = ca.DM(arr.ravel(order="F"))
+            return cache[(name, key)]
+
+        return [dm("U", same, U_all), dm("A", rows.tobytes() + A.tobytes(), A), dm("Y", same, Y_all),
+                dm("W", rows.tobytes(), W)]
 
     def fit_rows(self, rng: np.random.Generator | None = None) -> np.ndarray:
         """Rows of the fit: the selection's draw, or for ``designed`` the optimal design's rows
@@ -491,7 +502,7 @@ class CalibrationProblem:
         x0 = np.concatenate([(th0 - p.nominal[p.free]) / p.scale, Z0.ravel(order="F")])
         t0 = time.perf_counter()
         if "lm" in nlp:
-            sol, st, xs, projected = self._lm(x0, self._par_dm(rows, A, mu), mu)
+            sol, st, xs, projected = self._lm(x0, self._lm_data(rows, A), mu)
         else:
             sol, st, xs, projected = self._ipopt(x0, par)
         elapsed = time.perf_counter() - t0
@@ -505,21 +516,19 @@ class CalibrationProblem:
             out.identifiability = self.identifiability(xs, par, theta)
         return out
 
-    def _lm(self, x0: np.ndarray, par: np.ndarray, mu: np.ndarray):
+    def _lm(self, x0: np.ndarray, data: list, mu: np.ndarray):
         """Solve by the bounded Levenberg–Marquardt of :mod:`.gauss_newton` (``method = "lm"``):
         r = (r_data(x), pw ∘ (x − μ)) in the scaled unknowns, the data part and its exact
-        Jacobian from one CasADi function, the prior rows added here. Returns what
-        :meth:`_ipopt` returns (a solution dict, stats, x, projected = False)."""
+        Jacobian from one CasADi function (data arguments of :meth:`_lm_data`), the prior rows
+        added here. Returns what :meth:`_ipopt` returns (a solution dict, stats, x, projected = False)."""
         from exo_opt.calibration.gauss_newton import bounded_gauss_newton
 
         lm, nlp = self._nlp["lm"], self._nlp
         pw = lm["prior"]
         P2 = pw ** 2
 
-        par_dm = par if isinstance(par, ca.DM) else ca.DM(par)  # converted once per solve at most
-
         def terms(xv):
-            c, g, H = lm["gn"](xv, par_dm)
+            c, g, H = lm["gn"](xv, *data)
             rp = pw * (xv - mu)
             return (float(c) + 0.5 * float(rp @ rp), np.asarray(g, float).ravel() + pw * rp,
                     np.asarray(H, float) + np.diag(P2))
@@ -567,7 +576,7 @@ class CalibrationProblem:
         U_all, Y_all, W, A, _ = self._prepare(every, p.full(th))
         xs = (th - p.nominal[p.free]) / p.scale
         if "lm" in nlp:
-            Jx = np.asarray(nlp["lm"]["rj"](xs, self._par_dm(every, A, np.zeros(p.n_free)))[1], dtype=float)
+            Jx = np.asarray(nlp["lm"]["rj"](xs, *self._lm_data(every, A))[1], dtype=float)
         else:
             par = np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
                                   W.ravel(order="F"), np.zeros(p.n_free)])

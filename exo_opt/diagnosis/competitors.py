@@ -120,15 +120,18 @@ def competitor_sets(accepted: list[str], testable: list[str], max_effects: int,
     return out
 
 
-def polish(plant: Plant, fitter: Fitter, fit: Fit, max_nfev: int = 60) -> Fit:
+def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
     """Refine a fit on the full-rate exact simulation (the fitting copy's optimum is a few
     of its own standard errors from the full-rate one, and full-rate χ² differences between
-    competitors are what decide): bounded least squares (scipy ``trf``, finite differences)
-    of r(θ) = ((y_c − ŷ_c(θ))/σ_c, (θ − off)/σ_prior) over all samples, started at the
-    fit; the better of the two by full-rate χ² is returned, with its standard errors and
-    95 % intervals evaluated at the polished θ."""
-    from scipy.optimize import least_squares
-
+    competitors are what decide): the bounded Levenberg–Marquardt of
+    :func:`~exo_opt.calibration.gauss_newton.bounded_gauss_newton` on
+    r(θ) = ((y_c − ŷ_c(θ))/σ_c, (θ − off)/σ_prior) over all samples, started at the fit, in
+    unknowns scaled by the priors (or the magnitude), with the Jacobian by forward differences
+    of the exact simulation (step 10⁻⁴ of the scaled unknown, backwards at an upper bound:
+    the exact model's memory and interpolation are piecewise linear, so differences see what
+    the data see). The better of the two by full-rate χ² is returned, with its standard errors
+    and 95 % intervals evaluated at the polished θ."""
+    from exo_opt.calibration.gauss_newton import bounded_gauss_newton
     from exo_opt.diagnosis.fitting import with_values
 
     if not fit.theta:
@@ -146,17 +149,28 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_nfev: int = 60) -> Fit:
     n_nom = len(plant.nominal_defaults())
     rec, chans = fitter.rec, plant.channels
 
-    def resid(x):
+    def resid(z):
+        x = z * scale
         sim = plant.simulate(rec, with_values(fit.names, keys, x), nominal=x[:n_nom])
         r = [(rec[c] - sim[c]) / fitter.sigma[c] for c in chans]
         return np.concatenate(r + [(x - prior0) * w_prior])
 
-    try:
-        sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, diff_step=1e-4, max_nfev=max_nfev,
-                            method="trf")
-    except ValueError:
-        return fit
-    new = fitter.evaluate(fit.names, dict(zip(keys, sol.x)))
+    zlo, zhi = lo / scale, hi / scale
+
+    def terms(z):  # ½‖r‖², Jᵀr, JᵀJ with J = ∂r/∂z by forward differences
+        r = resid(z)
+        J = np.empty((r.size, z.size))
+        for j in range(z.size):
+            h = 1e-4 * max(abs(z[j]), 1.0)
+            h = -h if z[j] + h > zhi[j] else h
+            e = np.zeros_like(z)
+            e[j] = h
+            J[:, j] = (resid(z + e) - r) / h
+        return 0.5 * float(r @ r), J.T @ r, J.T @ J
+
+    z, *_ = bounded_gauss_newton(terms, None, x0 / scale, zlo, zhi, xtol=1e-8, ftol=1e-8, gtol=1e-8,
+                                 max_iter=max_iter)
+    new = fitter.evaluate(fit.names, dict(zip(keys, np.clip(z * scale, lo, hi))))
     if new.chi2 >= fit.chi2:
         return fit
     # the reported θ is the polished one: its errors and 95 % intervals are taken there
