@@ -256,10 +256,13 @@ def fit_competitors(plant: Plant, fitter: Fitter, best: Fit, close: list[str], t
     """Fit every competitor set of ``best`` (:func:`competitor_sets`) and assess it; the
     accepted set comes first (separation 0, ``equal`` when its own effects are all active
     and it is at the floor). ``known``: fits made during the search, {tuple(names): Fit};
-    a competitor is fitted from the accepted values (and its new effects at their typical
-    magnitude) and the better of that and its known fit is kept."""
+    a competitor is fitted from the accepted fit's values (before its polish: the starts the
+    search's own swap fits used, so the fitter returns those fits again, :meth:`Fitter.fit`)
+    and its new effects at their typical magnitude, and the better of that and its known fit
+    is kept."""
     known = known or {}
     sets = competitor_sets(best.names, testable, max_effects, close)
+    accepted = best
     if sets:  # refined only when there is something to compare it with
         best = polish(plant, fitter, best)
     own = assess(plant, fitter, best, best, sigma, margin, explained_ratio, activity_chi2)
@@ -268,7 +271,7 @@ def fit_competitors(plant: Plant, fitter: Fitter, best: Fit, close: list[str], t
         new = [n for n in names if n not in best.names]
         if note is not None:
             note(f"competitor {' + '.join(names)}")
-        start = {k: v for k, v in best.theta.items() if k.split(".", 1)[0] in names or "." not in k
+        start = {k: v for k, v in accepted.theta.items() if k.split(".", 1)[0] in names or "." not in k
                  or k.split(".", 1)[0] not in fx.available()}
         f = fitter.fit(names, start, also_from=new)
         old = known.get(tuple(canonical(names)))

@@ -340,6 +340,7 @@ class Fitter:
         self._setups: dict[tuple, CalibrationProblem] = {}  # set-up problems, shared by with_recording
         self._score_cache: dict[tuple, np.ndarray] = {}       # nuisance Jacobians of the score test
         self._scores: dict[tuple, tuple] = {}                 # full-rate score contributions of fits
+        self._fits: dict[tuple, Fit] = {}                     # fits by their arguments
         self.n_solves, self.solve_time, self.setup_time = 0, 0.0, 0.0
         self.n_setups = 0                                      # engine problems this fitter set up
 
@@ -353,6 +354,7 @@ class Fitter:
         other._setups = {}
         other._score_cache = {}
         other._scores = {}
+        other._fits = {}
         return other
 
     def with_recording(self, rec: Recording) -> "Fitter":
@@ -373,6 +375,7 @@ class Fitter:
         other._problems = {}
         other._score_cache = {}
         other._scores = {}
+        other._fits = {}
         other.n_solves, other.solve_time, other.setup_time = 0, 0.0, 0.0
         other.n_setups = 0
         return other
@@ -489,8 +492,20 @@ class Fitter:
         exact full-rate evaluation with standard errors (else only θ). ``also_from``: effects whose
         parameters are also started at their typical large magnitude (a second start; the
         lower MAP cost wins) — piecewise-smooth parts such as an interpolated delay have
-        local minima a start at "off" can stop in."""
+        local minima a start at "off" can stop in. A fit is a function of these arguments:
+        asked again with the same ones (e.g. a fold of the current model at the next step, or
+        a competitor the search already fitted from the same start), the same Fit is returned."""
         names = list(self._check(names))
+        key = (tuple(names), tuple(sorted((start or {}).items())),
+               None if train is None else np.packbits(np.asarray(train, dtype=bool)).tobytes(),
+               bool(evaluate), tuple(also_from))
+        if key not in self._fits:
+            if len(self._fits) > 64:
+                self._fits.clear()
+            self._fits[key] = self._fit(names, start, train, evaluate, also_from)
+        return self._fits[key]
+
+    def _fit(self, names: list[str], start, train, evaluate: bool, also_from) -> Fit:
         act = self.active(names)
         if not act:
             return self.evaluate(names, {})
