@@ -118,6 +118,7 @@ class Plant:
     def __getstate__(self):
         state = dict(self.__dict__)
         state.pop("_shared_models", None)  # built effect models stay in their process
+        state.pop("_motor_angles", None)
         return state
 
     def fitting_rows(self, rec: Recording, decimate: int, effects: list[fx.Effect]) -> np.ndarray:
@@ -182,7 +183,9 @@ class SEAPlant(Plant):
     fitting rows, and softplus corners, which drift by ε·log 2 per sample wherever the
     input stands still, cannot bias the rows kept densely around turning points); newton_steps: unrolled spring-equilibrium
     steps; max_delay: largest delay the smooth part can represent [s] (a fit pinned there is
-    implausible; the bench's latencies are a few ms).
+    implausible; the bench's latencies are a few ms); dequantize: drive the model with the
+    transition-time reconstruction of an encoder-quantized motor angle (:meth:`motor_angle`;
+    a recording not on a lattice is used as it is).
     """
 
     model: object
@@ -191,6 +194,7 @@ class SEAPlant(Plant):
     eps_q: float = 0.0
     newton_steps: int = 3
     max_delay: float = 0.03
+    dequantize: bool = True
 
     name = "sea_joint"
 
@@ -222,19 +226,40 @@ class SEAPlant(Plant):
     def simulate(self, rec, effects, nominal=None):
         from exo_opt.signals.excitation import Sampled
 
-        t, phi = rec.t, rec[self.columns["phi"]]
+        t, phi = rec.t, self.motor_angle(rec)
         out = self.model.outputs(t, Sampled(t, phi), list(effects))
         return {self.columns["q"]: out["q"], self.columns["tau"]: out["tau"]}
 
     def smooth(self, rec, effects, rows=None):
-        f = self.model.smooth_function(rec.t, rec[self.columns["phi"]], list(effects), rows=rows,
+        f = self.model.smooth_function(rec.t, self.motor_angle(rec), list(effects), rows=rows,
                                        eps_phi=self.eps_phi, eps_q=self.eps_q, newton_steps=self.newton_steps,
                                        max_delay=self.max_delay)
         return f if f.is_a("SXFunction") else f.expand()
 
+    def motor_angle(self, rec: Recording) -> np.ndarray:
+        """The motor angle the model is driven with [rad]: the recorded column, or — when it
+        is an encoder's staircase (:func:`~exo_opt.signals.quantization.quantization_step`)
+        and ``dequantize`` is on — its transition-time reconstruction
+        (:func:`~exo_opt.signals.quantization.dequantize`): the staircase taken as the exact
+        input biases the play's engagement and a delay's shift by up to a step. Memoized per
+        recording."""
+        from exo_opt.signals.quantization import dequantize, quantization_step
+
+        phi = rec[self.columns["phi"]]
+        if not self.dequantize:
+            return phi
+        memo = self.__dict__.setdefault("_motor_angles", {})
+        key = id(rec)
+        if key not in memo or memo[key][0] is not rec or memo[key][1] is not phi:
+            if len(memo) > 8:
+                memo.clear()
+            step = quantization_step(phi)
+            memo[key] = (rec, phi, phi if step is None else dequantize(phi, rec.t, step))
+        return memo[key][2]
+
     def smooth_inputs(self, rec, effects, rows):
         """φ at the fitting rows, or its lag matrix with a delay (:meth:`~exo_opt.actuators.simulation.SEAJointModel.smooth_inputs`)."""
-        return self.model.smooth_inputs(rec.t, rec[self.columns["phi"]], list(effects), rows, self.max_delay)
+        return self.model.smooth_inputs(rec.t, self.motor_angle(rec), list(effects), rows, self.max_delay)
 
     def smooth_template(self, effects, dt, shape):
         f = self.model.smooth_template(list(effects), dt, shape, eps_phi=self.eps_phi, eps_q=self.eps_q,
@@ -263,7 +288,7 @@ class SEAPlant(Plant):
 
         dt = float(np.median(np.diff(rec.t)))
         after = TimeDelay.lag_count(dt, self.max_delay) - 1 if any(e.stage == "timing" for e in effects) else 0
-        return memory_rows(rec[self.columns["phi"]], decimate, after)
+        return memory_rows(self.motor_angle(rec), decimate, after)
 
     @property
     def input_units(self) -> dict[str, str]:
@@ -278,7 +303,7 @@ class SEAPlant(Plant):
     def unmeasured_signals(self, rec, effects, nominal=None):
         """τ_s [N·m] and q̃ [rad] of the exact model (delay, transmission, joint equilibrium)."""
         m = self.model
-        t, phi = rec.t, rec[self.columns["phi"]]
+        t, phi = rec.t, self.motor_angle(rec)
         d = m.delay(list(effects))
         seen = phi if d == 0 else np.interp(np.maximum(t - d, t[0]), t, phi)
         qt = m.transmission(seen, list(effects))
@@ -286,7 +311,7 @@ class SEAPlant(Plant):
         return {"spring_torque": m.spring_torque(qt - q, list(effects)), "pulley_angle": qt}
 
     def signals(self, rec):
-        phi = rec[self.columns["phi"]]
+        phi = self.motor_angle(rec)
         q_nom, tau_nom = self.model.nominal(phi)
         return {"input": phi, "rate": np.gradient(phi, rec.t), "load": tau_nom,
                 "deflection": self.model.actuator.alpha * phi - q_nom}
