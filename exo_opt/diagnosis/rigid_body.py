@@ -61,11 +61,13 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+from scipy import sparse
 
 from exo_opt import effects as fx
 from exo_opt.diagnosis.plant import Plant, effect_parameter_defaults
 from exo_opt.signals import residuals as rs
 from exo_opt.errors import ProblemError
+from exo_opt.signals.conditioning import lowpass_impulse_response
 
 
 # --------------------------------------------------------------------- conditioning
@@ -136,6 +138,10 @@ def rest_column(joint: str) -> str:
     return f"{joint}:at_rest"
 
 
+def raw_torque_column(joint: str) -> str:
+    return f"{joint}:raw_torque"
+
+
 def soft_clip(x, limit):
     """Smooth clip of x to ±limit: limit·u/(1 + u⁸)^(1/8), u = x/limit (CasADi or numpy)."""
     u = x / limit
@@ -204,19 +210,43 @@ class JointPlant(Plant):
                 d.upper = min(d.upper, self.max_delay)
         return out
 
-    def _static(self, rec, idx, fc, moving, others, smooth=False):
-        """Static friction at the rows at rest (``<joint>:at_rest``): the balancing torque,
-        whatever the measured torque y needs beyond the rest of the model, within ±F_c:
-        clip(y − ŷ_others − F_c d, ±F_c) (smooth: :func:`soft_clip`); 0 while moving."""
+    def leak_kernel(self, rec) -> np.ndarray:
+        """Taps h_{−K..K} of the conditioning low-pass H (cut-off from the recording's
+        ``conditioning`` facts, :func:`~exo_opt.signals.conditioning.lowpass_impulse_response`);
+        [1] without them (no filter)."""
+        fc = (rec.meta or {}).get("conditioning", {}).get("cutoff_hz")
+        if not fc or len(rec) < 2:
+            return np.ones(1)
+        dt = float(np.median(np.diff(rec.t)))
+        return lowpass_impulse_response(1.0 / dt, float(fc))
+
+    def rest_rows(self, rec) -> np.ndarray:
+        """Rows where the joint holds still (``<joint>:at_rest``)."""
         if rest_column(self.joint) not in rec.columns:
-            return 0.0
-        at = np.asarray(rec[rest_column(self.joint)][idx], dtype=float)
-        if not at.any():
-            return 0.0
-        y = np.asarray(rec[self.torque][idx], dtype=float)
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(np.asarray(rec[rest_column(self.joint)], dtype=float) > 0)
+
+    def leak_matrix(self, rec, rest, idx=None) -> sparse.csr_matrix:
+        """G (len(idx) × len(rest)), G[i, k] = h[idx_i − rest_k]: the conditioning low-pass
+        applied to a series that is non-zero only at the rows ``rest`` (:meth:`leak_kernel`)."""
+        h = self.leak_kernel(rec)
+        K, n = h.size // 2, len(rec)
+        off = np.arange(-K, K + 1)
+        r = rest[:, None] + off[None, :]
+        ok = (r >= 0) & (r < n)
+        cols = np.broadcast_to(np.arange(rest.size)[:, None], r.shape)
+        G = sparse.csr_matrix((np.broadcast_to(h, r.shape)[ok], (r[ok], cols[ok])), shape=(n, rest.size))
+        return G if idx is None else G[np.asarray(idx, dtype=int)]
+
+    def _static(self, rec, rest, fc, others_rest, smooth=False):
+        """Static friction at the rows at rest [N·m], the torque that holds the joint still
+        within ±F_c, from the raw recorded torque τ (``<joint>:raw_torque``; the channel
+        without it): s_k = clip(τ_k − ŷ_others,k, −F_c, F_c) (smooth: :func:`soft_clip`)."""
+        col = raw_torque_column(self.joint)
+        tau = np.asarray(rec[col] if col in rec.columns else rec[self.torque], dtype=float)[rest]
         if smooth:
-            return ca.DM(at) * soft_clip(ca.DM(y) - others - moving, fc + 1e-12)
-        return at * np.clip(y - others - moving, -abs(fc), abs(fc))
+            return soft_clip(ca.DM(tau) - others_rest, fc + 1e-12)
+        return np.clip(tau - others_rest, -abs(fc), abs(fc))
 
     def _torque(self, e, rec, idx, values=None, smooth=False):
         """Torque of effect ``e`` at rows ``idx`` [N·m] (smooth: CasADi, values symbolic).
@@ -245,9 +275,11 @@ class JointPlant(Plant):
                 coulomb.append(e)
                 continue
             y = y + self._torque(e, rec, idx)
+        rest, others = self.rest_rows(rec), y
         for e in coulomb:
-            m = self._torque(e, rec, idx)
-            y = y + m + self._static(rec, idx, e.values["torque"], m, y)
+            y = y + self._torque(e, rec, idx)
+            if rest.size:
+                y = y + self.leak_matrix(rec, rest) @ self._static(rec, rest, e.values["torque"], others[rest])
         for e in fx.by_stage(list(effects), "timing"):
             y = TimeDelay.shift(rec.t, y, e.delay())
         return {self.torque: y}
@@ -267,18 +299,26 @@ class JointPlant(Plant):
             k += len(e.parameters)
         rb_all = rec[rigid_column(self.joint)]
 
-        def model_at(idx):
+        def others_at(idx):
             y = ca.DM(rb_all[idx])
-            coulomb = []
             for e, v in zip(effects, slices):
-                if e.stage == "joint_torque":
-                    if e.name == "joint_coulomb_friction":
-                        coulomb.append(v)
-                        continue
+                if e.stage == "joint_torque" and e.name != "joint_coulomb_friction":
                     y = y + self._torque(e, rec, idx, v, smooth=True)
-            for v in coulomb:
-                m = self._torque(fx.create("joint_coulomb_friction"), rec, idx, v, smooth=True)
-                y = y + m + self._static(rec, idx, v[0], m, y, smooth=True)
+            return y
+
+        coulomb = [v for e, v in zip(effects, slices) if e.name == "joint_coulomb_friction"]
+        rest = self.rest_rows(rec)
+        static = ([self._static(rec, rest, v[0], others_at(rest), smooth=True) for v in coulomb]
+                  if rest.size else [])
+        leak = self.leak_matrix(rec, rest) if static else None
+        unit = fx.create("joint_coulomb_friction")
+
+        def model_at(idx):
+            y = others_at(idx)
+            for k, v in enumerate(coulomb):
+                y = y + self._torque(unit, rec, idx, v, smooth=True)
+                if static:
+                    y = y + ca.mtimes(ca.DM(leak[np.asarray(idx, dtype=int)].tocsc()), static[k])
             return y
 
         timing = [(e, v) for e, v in zip(effects, slices) if e.stage == "timing"]

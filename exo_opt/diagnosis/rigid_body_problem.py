@@ -48,7 +48,8 @@ from exo_opt.diagnosis.plant import Recording
 from exo_opt.dynamics.rigid_body import RigidBodyModel
 from exo_opt.dynamics.closed_chain import rigid_body_model
 from exo_opt.diagnosis.rigid_body import (Conditioning, JointPlant, acceleration_column, direction_column,
-                                          resample_uniform, rest_column, rigid_column, velocity_column)
+                                          raw_torque_column, resample_uniform, rest_column, rigid_column,
+                                          velocity_column)
 from exo_opt.diagnosis.search import Diagnosis, DiagnosisSettings, Workflow
 from exo_opt.errors import DataError, ProblemError, UnknownName
 from exo_opt.config import unit_label
@@ -280,6 +281,8 @@ class RigidBodyProblem:
             out[direction_column(j)] = direction[j][0][sl]
             out[direction_column(j, True)] = direction[j][1][sl]
             out[rest_column(j)] = stuck[j][sl].astype(float)
+            if self.settings.filter_torque:  # static friction is estimated from the raw torque
+                out[raw_torque_column(j)] = cols[ct[j]][sl]
         info = {"samples_in": int(rec.n), "samples": int(t[sl].size), "dt_s": dt, "resampled": bool(resampled),
                 "cutoff_hz": fc, "filter": "4th-order Butterworth, zero-phase (forward-backward)",
                 "trimmed_each_end_s": float(trim * dt) if sl.start else 0.0,

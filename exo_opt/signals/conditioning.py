@@ -111,6 +111,19 @@ def lowpass_noise_gain(fs: float, cutoff: float, order: int = 4) -> float:
     return float(np.sum(h ** 2))
 
 
+def lowpass_impulse_response(fs: float, cutoff: float, order: int = 4, rtol: float = 1e-4) -> np.ndarray:
+    """Taps h_{−K..K} of :func:`lowpass` away from the borders (zero-phase, so symmetric;
+    Σ h_k = 1): H[x]_i = Σ_k h_k x_{i−k}. Taken at the centre of a zero series 40 cut-off
+    periods long, the tails below ``rtol`` × max |h| dropped (K the last tap kept)."""
+    n = int(max(1025, 2 * int(20 * fs / cutoff) + 1))
+    x = np.zeros(n)
+    x[n // 2] = 1.0
+    h = lowpass(x, fs, cutoff, order)
+    big = np.flatnonzero(np.abs(h) >= rtol * np.max(np.abs(h)))
+    K = int(max(n // 2 - big[0], big[-1] - n // 2))
+    return h[n // 2 - K: n // 2 + K + 1]
+
+
 def differentiate(x: np.ndarray, t: np.ndarray) -> np.ndarray:
     """dx/dt by second-order central differences on the time stamps t [s] (first axis)."""
     return np.gradient(np.asarray(x, dtype=float), np.asarray(t, dtype=float), axis=0, edge_order=2)
