@@ -475,7 +475,14 @@ class Fitter:
         and J_c,t = ∂ŷ_c,t/∂θ / σ_c the smooth chain's Jacobian, linearly interpolated in time
         between the fitting rows (it varies on the time scale of the inputs, the rows resolve
         it; memory effects keep their turning points among the rows); JᵀJ = Σ_t,c J_c,t J_c,tᵀ;
-        bandwidth [samples]: :meth:`bandwidth` of S."""
+        bandwidth [samples]: :meth:`bandwidth` of S.
+
+        With the plant's ``scores_at_fitting_rows``, S is that of the estimator the fit
+        solved, Σ_k c_k s_{t_k} over the fitting rows t_k (c_k = w_k² N/n_fit the full-rate
+        samples row k stands for, w_k its quadrature weight; zero at the other rows), so the
+        sandwich's variance is that of the decimated fit: for a white residual c_k ≈ d (the
+        decimation) and Var ≈ d Σ_t s_t s_tᵀ, d times the full-rate value; for a residual
+        correlated over more than d samples the two agree."""
         m = self.model(f.names)
         names = m.parameter_names()
         th = np.array([f.theta[k] for k in names])
@@ -490,7 +497,12 @@ class Fitter:
             Jc = np.column_stack([np.interp(t, cp.rows, Jw[i, :, k]) for k in range(len(names))])
             S += Jc * (f.residuals[c] / self.sigma[c])[:, None]
             JtJ += Jc.T @ Jc
-        return S, JtJ, self.bandwidth(S)
+        L = self.bandwidth(S)
+        if getattr(self.plant, "scores_at_fitting_rows", False):
+            at = np.zeros(n)
+            at[cp.rows] = cp.weights ** 2 * n / cp.n
+            S = S * at[:, None]
+        return S, JtJ, L
 
     def bandwidth(self, S: np.ndarray) -> int:
         """Bartlett bandwidth L [samples] of the sandwich: ``FitSettings.bandwidth`` if set;

@@ -114,6 +114,13 @@ class Plant:
     held-out χ² and testability with it, and the default :meth:`effective_samples`
     (BIC, scores, AR(1)-scaled standard errors)."""
 
+    scores_at_fitting_rows: bool = False
+    """How the fits' sandwich covariance counts the estimating equation
+    (:meth:`~exo_opt.diagnosis.fitting.Fitter.scores`): False, the full-rate score
+    contributions (the fit as if every row were used); True, those of the rows the fit used,
+    each times the full-rate samples it stands for — the variance of the decimated estimator
+    itself, larger than the full-rate one by up to the decimation when the residual is white."""
+
     input_units: dict[str, str] = {}
     unmeasured_noise = None
     """Optional: ``unmeasured_noise(sigma) -> {signal: σ}`` names signals the plant can predict

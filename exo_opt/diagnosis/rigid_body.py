@@ -184,6 +184,7 @@ class JointPlant(Plant):
     stages = ("timing", "joint_torque")
     noisy_inputs: list = field(default_factory=list)
     correlation_periods = 1.0  # Bartlett window of the fits' sandwich errors, in cut-off periods
+    scores_at_fitting_rows = True  # intervals of the decimated fit itself (white raw-torque noise)
 
     def __post_init__(self):
         self.name = f"rigid_body:{self.joint}"
