@@ -239,15 +239,22 @@ class JointPlant(Plant):
         G = sparse.csr_matrix((np.broadcast_to(h, r.shape)[ok], (r[ok], cols[ok])), shape=(n, rest.size))
         return G if idx is None else G[np.asarray(idx, dtype=int)]
 
-    def _static(self, rec, rest, fc, others_rest, smooth=False):
-        """Static friction at the rows at rest [N·m], the torque that holds the joint still
-        within ±F_c, from the raw recorded torque τ (``<joint>:raw_torque``; the channel
-        without it): s_k = clip(τ_k − ŷ_others,k, −F_c, F_c) (smooth: :func:`soft_clip`)."""
+    def raw_torque(self, rec) -> np.ndarray:
+        """The recorded torque before any low-pass (``<joint>:raw_torque``; the channel without it) [N·m]."""
         col = raw_torque_column(self.joint)
-        tau = np.asarray(rec[col] if col in rec.columns else rec[self.torque], dtype=float)[rest]
-        if smooth:
-            return soft_clip(ca.DM(tau) - others_rest, fc + 1e-12)
-        return np.clip(tau - others_rest, -abs(fc), abs(fc))
+        return np.asarray(rec[col] if col in rec.columns else rec[self.torque], dtype=float)
+
+    @staticmethod
+    def rest_blocks(rest: np.ndarray, size: int) -> list[np.ndarray]:
+        """The runs of consecutive rows in ``rest`` cut into blocks of at most ``size`` rows."""
+        runs = np.split(rest, np.flatnonzero(np.diff(rest) > 1) + 1)
+        return [b for r in runs if r.size for b in np.array_split(r, int(np.ceil(r.size / max(size, 1))))]
+
+    def _static(self, rec, rest, fc, others_rest):
+        """Static friction at the rows at rest [N·m], the torque that holds the joint still
+        within ±F_c, from the raw recorded torque τ (:meth:`raw_torque`):
+        s_k = clip(τ_k − ŷ_others,k, −F_c, F_c)."""
+        return np.clip(self.raw_torque(rec)[rest] - others_rest, -abs(fc), abs(fc))
 
     def _torque(self, e, rec, idx, values=None, smooth=False):
         """Torque of effect ``e`` at rows ``idx`` [N·m] (smooth: CasADi, values symbolic).
@@ -308,10 +315,21 @@ class JointPlant(Plant):
             return y
 
         coulomb = [v for e, v in zip(effects, slices) if e.name == "joint_coulomb_friction"]
-        rest = self.rest_rows(rec)
-        static = ([self._static(rec, rest, v[0], others_at(rest), smooth=True) for v in coulomb]
-                  if rest.size else [])
-        leak = self.leak_matrix(rec, rest) if static else None
+        rest = self.rest_rows(rec) if coulomb else np.zeros(0, dtype=int)
+        static, leak = [], None
+        if rest.size:
+            # static friction on blocks of rest rows as long as the fitting rows' spacing (the
+            # block's mean raw torque against the model at its middle row; exact part: per row)
+            step = int(np.median(np.diff(rows))) if rows.size > 1 else 1
+            blocks = self.rest_blocks(rest, step)
+            sizes = np.array([b.size for b in blocks])
+            member = sparse.csr_matrix((np.ones(rest.size), (np.arange(rest.size), np.repeat(np.arange(sizes.size), sizes))),
+                                       shape=(rest.size, sizes.size))
+            leak = (self.leak_matrix(rec, rest) @ member).tocsr()
+            tau = self.raw_torque(rec)
+            tau_b = ca.DM(np.array([tau[b].mean() for b in blocks]))
+            others_b = others_at(np.array([b[b.size // 2] for b in blocks]))
+            static = [soft_clip(tau_b - others_b, v[0] + 1e-12) for v in coulomb]
         unit = fx.create("joint_coulomb_friction")
 
         def model_at(idx):

@@ -23,6 +23,7 @@ Problem file (TOML, SI units)::
     max_delay = 0.05                     # largest delay the fit represents [s]
     filter_torque = false                # true: the torque through the kinematics' low-pass (parallel filtering)
     sample_count = "long_run"            # effective samples for BIC / score test ("ar1": the AR(1) count)
+    testable_chi2 = 25                   # testability guard (TESTABLE_CHI2; the workflow's default is 100)
     # ... and any DiagnosisSettings / FitSettings field
 
 Several ``--data`` files are merged on their time column (identical stamps required). The
@@ -63,6 +64,19 @@ VOCABULARY = {"viscous_friction": "viscous_friction", "coulomb_friction": "joint
 ``coulomb_friction`` is the joint-torque form, :mod:`exo_opt.effects.joint_coulomb_friction`)."""
 
 
+TESTABLE_CHI2 = 25.0
+"""The rigid-body plant's testability guard, its default for ``[settings] testable_chi2``
+(the workflow's 100 stays the default of the other plants). The guard fits nothing: a
+candidate is tested only if the effect at its typical large magnitude would change the joint's
+torque by χ² ≥ the guard, counted in independent samples (χ² over the residual spacing 1/g² of a
+filtered torque channel, :class:`~exo_opt.diagnosis.search.Workflow`). 25 = 5²: the large
+effect's signature stands 5σ above the noise of the independent samples that carry it. Naming
+still takes every evidence test (score, BIC by the margin on the long-run effective samples,
+held-out folds, interval, bootstrap, signature), which is what keeps clean recordings clean
+(measured: no effect named on 100 of 100 clean recordings of each study model). At 100 a
+7–10 ms delay on the finger exoskeleton's slow exo_pip joint (χ² 31–33 for the 10 ms the step
+tries) was reported untested although, fitted, it passes every test with a wide margin."""
+
 NOMINAL_MODES = ("trusted", "refit")
 SAMPLE_COUNTS = ("long_run", "ar1")
 
@@ -84,7 +98,8 @@ class RigidBodySettings:
     residual, counted as white noise of the MAD σ); sample_count: effective samples of the
     residuals for BIC and the score test, "long_run" (N γ₀/Ω from the Bartlett long-run
     variance at the sandwich's bandwidth, :meth:`JointPlant.effective_samples`; default) or
-    "ar1" (the AR(1) count at the residual spacing, the former count)."""
+    "ar1" (the AR(1) count at the residual spacing, the former count); workflow: the workflow's
+    thresholds (its ``testable_chi2`` defaults to :data:`TESTABLE_CHI2` here)."""
 
     nominal: str = "trusted"
     rest_velocity: float | None = None
@@ -97,7 +112,7 @@ class RigidBodySettings:
     filter_torque: bool = False
     sample_count: str = "long_run"
     conditioning: Conditioning = field(default_factory=Conditioning)
-    workflow: DiagnosisSettings = field(default_factory=DiagnosisSettings)
+    workflow: DiagnosisSettings = field(default_factory=lambda: DiagnosisSettings(testable_chi2=TESTABLE_CHI2))
 
 
 def settings_from_table(table: dict, where: str) -> RigidBodySettings:
@@ -111,6 +126,7 @@ def settings_from_table(table: dict, where: str) -> RigidBodySettings:
     if kw.get("nominal", "trusted") not in NOMINAL_MODES:
         raise ProblemError(f"{where} [settings]: nominal = {kw['nominal']!r} is not valid; valid: "
                            f"'trusted' (the URDF inertials) or 'refit' (re-identified from the recording first)")
+    table.setdefault("testable_chi2", TESTABLE_CHI2)
     try:
         wf = workflow_settings(table, where)
     except UnknownName as e:
