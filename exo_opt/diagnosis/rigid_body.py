@@ -28,7 +28,11 @@ counts the held-out χ² and the testability in independent samples.
 ``filter_torque = false`` (the default) keeps the raw torque, whose noise floor is the MAD of
 its third differences. In both modes the residual's effective samples (BIC, score test) are
 counted from its long-run variance at the sandwich's bandwidth, at most N/``residual_spacing``
-(:meth:`JointPlant.effective_samples`).
+(:meth:`JointPlant.effective_samples`). The fits' sandwich intervals are those of the
+decimated fit the workflow solves (``Plant.scores_at_fitting_rows``): with the raw torque's
+white noise a fit on every d-th row has d times the variance of a full-rate one, which is what
+the full-rate scores reported (the open chain's raw-torque estimates came out a few per cent
+off at 2.5–3.6 reported s.e.).
 
 **Per joint.** Joint-level effects (stage ``joint_torque``, and the reused ``time_delay``)
 change only their own joint's torque, so each tested joint is one :class:`JointPlant`
@@ -38,19 +42,27 @@ acceptance, backward pass, confounders. The prediction of joint j with effects E
 
     ŷ_j(t) = [τ_rb,j + Σ_{e∈E} τ_e(q̇_j, q̈_j)](t − T_d)
 
-(T_d = 0 without ``time_delay``); Coulomb friction acts on the dynamics, so its steps at
-reversals reach the data through the filtered acceleration: its torque is F_c · H[sign q̇]
-(H the conditioning low-pass; unbiased where the plain sign leaves a false viscous part —
-tested on forward-simulated recordings) while the joint moves. While it holds still (a
-reversal against friction: the applied torque has to change by 2 F_c before the joint moves
-again) the friction is static, the torque that balances the rest of the model within ±F_c:
+(T_d = 0 without ``time_delay``). Coulomb friction acts on the dynamics, so it reaches the
+residual next to RNEA(q̈_f) through the same low-pass H as the acceleration estimate: as H[f],
+f the whole friction sequence — F_c sign q̇ while the joint slides, and while it holds still
+(a reversal against friction, or a stop before it slips on: the applied torque has to change
+by up to 2 F_c before the joint moves again) the static torque that balances the rest of the
+model within ±F_c, estimated from the raw recorded torque τ (``<joint>:raw_torque``):
 
-    τ_c = clip(y − ŷ_others − F_c H[sign q̇], −F_c, F_c)    at rest (y the recorded torque)
+    s_k = clip(τ_k − ŷ_others,k, −F_c, F_c)    at the rows k at rest,
+    τ_c = F_c H[sign q̇ · 1_moving] + H[s · 1_rest]
 
-(smooth part: a soft clip, :func:`soft_clip`), so the rows at rest say only that |static
-friction| ≤ F_c instead of pulling F_c toward 0 and a false viscous part into the fit. Rest
-is |H[q̇]| ≤ ``rest_velocity`` or |running median₅ of the raw q̇| ≤ max(2 σ_v,raw,
-``rest_velocity``) (the zero-phase filter rings around a stop, the median does not). A joint whose torque channel carries no information — no
+(the first term is the conditioned direction column, unbiased where the plain sign leaves a
+false viscous part; the second the static part through H's taps h, G s with G[i, k] = h_{i−k},
+:meth:`JointPlant.leak_matrix`). The static part reaches the moving rows within the filter's
+length of each stop: taken as zero there, the filtered prediction fell to 0 at each stop and
+rose again at each release ahead of the data, and a false 0.7–1.3 ms delay passed every
+evidence test beside stick–slip friction (tested on forward-simulated recordings). Rows at rest
+thus say only that |static friction| ≤ F_c instead of pulling F_c toward 0 and a false viscous
+part into the fit. Smooth part: a soft clip (:func:`soft_clip`), on blocks of rest rows as long
+as the fitting rows' spacing. Rest is |H[q̇]| ≤ ``rest_velocity`` or |running median₅ of the
+raw q̇| ≤ max(2 σ_v,raw, ``rest_velocity``) (the zero-phase filter rings around a stop, the
+median does not). A joint whose torque channel carries no information — no
 motion, quantized to a few levels, saturated, or flat while the model predicts variation —
 is reported in ``untested`` with the reason and not diagnosed.
 """
@@ -156,7 +168,8 @@ class JointPlant(Plant):
     ``<joint>:acceleration`` [rad/s²], ``<joint>:rigid_body_torque`` [N·m] (nominal RNEA) and
     ``<joint>:coulomb_direction`` (``:smooth``) [1] (the friction direction, see
     :meth:`~exo_opt.diagnosis.rigid_body_problem.RigidBodyProblem.condition`) and
-    ``<joint>:at_rest`` [0/1] (the joint holds still);
+    ``<joint>:at_rest`` [0/1] (the joint holds still), with a filtered torque channel also
+    ``<joint>:raw_torque`` [N·m] (the recorded torque, for the static friction);
     the plant adds its effects' torques and delays the sum (module docstring).
     rest_velocity: |q̇| at or below it is rest [rad/s] (the direction of friction is then
     undefined: static friction takes the value in ±F_c that balances the rest of the model,
