@@ -28,7 +28,11 @@ counts the held-out χ² and the testability in independent samples.
 ``filter_torque = false`` (the default) keeps the raw torque, whose noise floor is the MAD of
 its third differences. In both modes the residual's effective samples (BIC, score test) are
 counted from its long-run variance at the sandwich's bandwidth, at most N/``residual_spacing``
-(:meth:`JointPlant.effective_samples`).
+(:meth:`JointPlant.effective_samples`). The fits' sandwich intervals are those of the
+decimated fit the workflow solves (``Plant.scores_at_fitting_rows``): with the raw torque's
+white noise a fit on every d-th row has d times the variance of a full-rate one, which is what
+the full-rate scores reported (the open chain's raw-torque estimates came out a few per cent
+off at 2.5–3.6 reported s.e.).
 
 **Per joint.** Joint-level effects (stage ``joint_torque``, and the reused ``time_delay``)
 change only their own joint's torque, so each tested joint is one :class:`JointPlant`
@@ -38,19 +42,27 @@ acceptance, backward pass, confounders. The prediction of joint j with effects E
 
     ŷ_j(t) = [τ_rb,j + Σ_{e∈E} τ_e(q̇_j, q̈_j)](t − T_d)
 
-(T_d = 0 without ``time_delay``); Coulomb friction acts on the dynamics, so its steps at
-reversals reach the data through the filtered acceleration: its torque is F_c · H[sign q̇]
-(H the conditioning low-pass; unbiased where the plain sign leaves a false viscous part —
-tested on forward-simulated recordings) while the joint moves. While it holds still (a
-reversal against friction: the applied torque has to change by 2 F_c before the joint moves
-again) the friction is static, the torque that balances the rest of the model within ±F_c:
+(T_d = 0 without ``time_delay``). Coulomb friction acts on the dynamics, so it reaches the
+residual next to RNEA(q̈_f) through the same low-pass H as the acceleration estimate: as H[f],
+f the whole friction sequence — F_c sign q̇ while the joint slides, and while it holds still
+(a reversal against friction, or a stop before it slips on: the applied torque has to change
+by up to 2 F_c before the joint moves again) the static torque that balances the rest of the
+model within ±F_c, estimated from the raw recorded torque τ (``<joint>:raw_torque``):
 
-    τ_c = clip(y − ŷ_others − F_c H[sign q̇], −F_c, F_c)    at rest (y the recorded torque)
+    s_k = clip(τ_k − ŷ_others,k, −F_c, F_c)    at the rows k at rest,
+    τ_c = F_c H[sign q̇ · 1_moving] + H[s · 1_rest]
 
-(smooth part: a soft clip, :func:`soft_clip`), so the rows at rest say only that |static
-friction| ≤ F_c instead of pulling F_c toward 0 and a false viscous part into the fit. Rest
-is |H[q̇]| ≤ ``rest_velocity`` or |running median₅ of the raw q̇| ≤ max(2 σ_v,raw,
-``rest_velocity``) (the zero-phase filter rings around a stop, the median does not). A joint whose torque channel carries no information — no
+(the first term is the conditioned direction column, unbiased where the plain sign leaves a
+false viscous part; the second the static part through H's taps h, G s with G[i, k] = h_{i−k},
+:meth:`JointPlant.leak_matrix`). The static part reaches the moving rows within the filter's
+length of each stop: taken as zero there, the filtered prediction fell to 0 at each stop and
+rose again at each release ahead of the data, and a false 0.7–1.3 ms delay passed every
+evidence test beside stick–slip friction (tested on forward-simulated recordings). Rows at rest
+thus say only that |static friction| ≤ F_c instead of pulling F_c toward 0 and a false viscous
+part into the fit. Smooth part: a soft clip (:func:`soft_clip`), on blocks of rest rows as long
+as the fitting rows' spacing. Rest is |H[q̇]| ≤ ``rest_velocity`` or |running median₅ of the
+raw q̇| ≤ max(2 σ_v,raw, ``rest_velocity``) (the zero-phase filter rings around a stop, the
+median does not). A joint whose torque channel carries no information — no
 motion, quantized to a few levels, saturated, or flat while the model predicts variation —
 is reported in ``untested`` with the reason and not diagnosed.
 """
@@ -61,11 +73,13 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+from scipy import sparse
 
 from exo_opt import effects as fx
 from exo_opt.diagnosis.plant import Plant, effect_parameter_defaults
 from exo_opt.signals import residuals as rs
 from exo_opt.errors import ProblemError
+from exo_opt.signals.conditioning import lowpass_impulse_response
 
 
 # --------------------------------------------------------------------- conditioning
@@ -136,6 +150,10 @@ def rest_column(joint: str) -> str:
     return f"{joint}:at_rest"
 
 
+def raw_torque_column(joint: str) -> str:
+    return f"{joint}:raw_torque"
+
+
 def soft_clip(x, limit):
     """Smooth clip of x to ±limit: limit·u/(1 + u⁸)^(1/8), u = x/limit (CasADi or numpy)."""
     u = x / limit
@@ -150,7 +168,8 @@ class JointPlant(Plant):
     ``<joint>:acceleration`` [rad/s²], ``<joint>:rigid_body_torque`` [N·m] (nominal RNEA) and
     ``<joint>:coulomb_direction`` (``:smooth``) [1] (the friction direction, see
     :meth:`~exo_opt.diagnosis.rigid_body_problem.RigidBodyProblem.condition`) and
-    ``<joint>:at_rest`` [0/1] (the joint holds still);
+    ``<joint>:at_rest`` [0/1] (the joint holds still), with a filtered torque channel also
+    ``<joint>:raw_torque`` [N·m] (the recorded torque, for the static friction);
     the plant adds its effects' torques and delays the sum (module docstring).
     rest_velocity: |q̇| at or below it is rest [rad/s] (the direction of friction is then
     undefined: static friction takes the value in ±F_c that balances the rest of the model,
@@ -178,6 +197,7 @@ class JointPlant(Plant):
     stages = ("timing", "joint_torque")
     noisy_inputs: list = field(default_factory=list)
     correlation_periods = 1.0  # Bartlett window of the fits' sandwich errors, in cut-off periods
+    scores_at_fitting_rows = True  # intervals of the decimated fit itself (white raw-torque noise)
 
     def __post_init__(self):
         self.name = f"rigid_body:{self.joint}"
@@ -204,19 +224,50 @@ class JointPlant(Plant):
                 d.upper = min(d.upper, self.max_delay)
         return out
 
-    def _static(self, rec, idx, fc, moving, others, smooth=False):
-        """Static friction at the rows at rest (``<joint>:at_rest``): the balancing torque,
-        whatever the measured torque y needs beyond the rest of the model, within ±F_c:
-        clip(y − ŷ_others − F_c d, ±F_c) (smooth: :func:`soft_clip`); 0 while moving."""
+    def leak_kernel(self, rec) -> np.ndarray:
+        """Taps h_{−K..K} of the conditioning low-pass H (cut-off from the recording's
+        ``conditioning`` facts, :func:`~exo_opt.signals.conditioning.lowpass_impulse_response`);
+        [1] without them (no filter)."""
+        fc = (rec.meta or {}).get("conditioning", {}).get("cutoff_hz")
+        if not fc or len(rec) < 2:
+            return np.ones(1)
+        dt = float(np.median(np.diff(rec.t)))
+        return lowpass_impulse_response(1.0 / dt, float(fc))
+
+    def rest_rows(self, rec) -> np.ndarray:
+        """Rows where the joint holds still (``<joint>:at_rest``)."""
         if rest_column(self.joint) not in rec.columns:
-            return 0.0
-        at = np.asarray(rec[rest_column(self.joint)][idx], dtype=float)
-        if not at.any():
-            return 0.0
-        y = np.asarray(rec[self.torque][idx], dtype=float)
-        if smooth:
-            return ca.DM(at) * soft_clip(ca.DM(y) - others - moving, fc + 1e-12)
-        return at * np.clip(y - others - moving, -abs(fc), abs(fc))
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(np.asarray(rec[rest_column(self.joint)], dtype=float) > 0)
+
+    def leak_matrix(self, rec, rest, idx=None) -> sparse.csr_matrix:
+        """G (len(idx) × len(rest)), G[i, k] = h[idx_i − rest_k]: the conditioning low-pass
+        applied to a series that is non-zero only at the rows ``rest`` (:meth:`leak_kernel`)."""
+        h = self.leak_kernel(rec)
+        K, n = h.size // 2, len(rec)
+        off = np.arange(-K, K + 1)
+        r = rest[:, None] + off[None, :]
+        ok = (r >= 0) & (r < n)
+        cols = np.broadcast_to(np.arange(rest.size)[:, None], r.shape)
+        G = sparse.csr_matrix((np.broadcast_to(h, r.shape)[ok], (r[ok], cols[ok])), shape=(n, rest.size))
+        return G if idx is None else G[np.asarray(idx, dtype=int)]
+
+    def raw_torque(self, rec) -> np.ndarray:
+        """The recorded torque before any low-pass (``<joint>:raw_torque``; the channel without it) [N·m]."""
+        col = raw_torque_column(self.joint)
+        return np.asarray(rec[col] if col in rec.columns else rec[self.torque], dtype=float)
+
+    @staticmethod
+    def rest_blocks(rest: np.ndarray, size: int) -> list[np.ndarray]:
+        """The runs of consecutive rows in ``rest`` cut into blocks of at most ``size`` rows."""
+        runs = np.split(rest, np.flatnonzero(np.diff(rest) > 1) + 1)
+        return [b for r in runs if r.size for b in np.array_split(r, int(np.ceil(r.size / max(size, 1))))]
+
+    def _static(self, rec, rest, fc, others_rest):
+        """Static friction at the rows at rest [N·m], the torque that holds the joint still
+        within ±F_c, from the raw recorded torque τ (:meth:`raw_torque`):
+        s_k = clip(τ_k − ŷ_others,k, −F_c, F_c)."""
+        return np.clip(self.raw_torque(rec)[rest] - others_rest, -abs(fc), abs(fc))
 
     def _torque(self, e, rec, idx, values=None, smooth=False):
         """Torque of effect ``e`` at rows ``idx`` [N·m] (smooth: CasADi, values symbolic).
@@ -245,9 +296,11 @@ class JointPlant(Plant):
                 coulomb.append(e)
                 continue
             y = y + self._torque(e, rec, idx)
+        rest, others = self.rest_rows(rec), y
         for e in coulomb:
-            m = self._torque(e, rec, idx)
-            y = y + m + self._static(rec, idx, e.values["torque"], m, y)
+            y = y + self._torque(e, rec, idx)
+            if rest.size:
+                y = y + self.leak_matrix(rec, rest) @ self._static(rec, rest, e.values["torque"], others[rest])
         for e in fx.by_stage(list(effects), "timing"):
             y = TimeDelay.shift(rec.t, y, e.delay())
         return {self.torque: y}
@@ -267,18 +320,37 @@ class JointPlant(Plant):
             k += len(e.parameters)
         rb_all = rec[rigid_column(self.joint)]
 
-        def model_at(idx):
+        def others_at(idx):
             y = ca.DM(rb_all[idx])
-            coulomb = []
             for e, v in zip(effects, slices):
-                if e.stage == "joint_torque":
-                    if e.name == "joint_coulomb_friction":
-                        coulomb.append(v)
-                        continue
+                if e.stage == "joint_torque" and e.name != "joint_coulomb_friction":
                     y = y + self._torque(e, rec, idx, v, smooth=True)
-            for v in coulomb:
-                m = self._torque(fx.create("joint_coulomb_friction"), rec, idx, v, smooth=True)
-                y = y + m + self._static(rec, idx, v[0], m, y, smooth=True)
+            return y
+
+        coulomb = [v for e, v in zip(effects, slices) if e.name == "joint_coulomb_friction"]
+        rest = self.rest_rows(rec) if coulomb else np.zeros(0, dtype=int)
+        static, leak = [], None
+        if rest.size:
+            # static friction on blocks of rest rows as long as the fitting rows' spacing (the
+            # block's mean raw torque against the model at its middle row; exact part: per row)
+            step = int(np.median(np.diff(rows))) if rows.size > 1 else 1
+            blocks = self.rest_blocks(rest, step)
+            sizes = np.array([b.size for b in blocks])
+            member = sparse.csr_matrix((np.ones(rest.size), (np.arange(rest.size), np.repeat(np.arange(sizes.size), sizes))),
+                                       shape=(rest.size, sizes.size))
+            leak = (self.leak_matrix(rec, rest) @ member).tocsr()
+            tau = self.raw_torque(rec)
+            tau_b = ca.DM(np.array([tau[b].mean() for b in blocks]))
+            others_b = others_at(np.array([b[b.size // 2] for b in blocks]))
+            static = [soft_clip(tau_b - others_b, v[0] + 1e-12) for v in coulomb]
+        unit = fx.create("joint_coulomb_friction")
+
+        def model_at(idx):
+            y = others_at(idx)
+            for k, v in enumerate(coulomb):
+                y = y + self._torque(unit, rec, idx, v, smooth=True)
+                if static:
+                    y = y + ca.mtimes(ca.DM(leak[np.asarray(idx, dtype=int)].tocsc()), static[k])
             return y
 
         timing = [(e, v) for e, v in zip(effects, slices) if e.stage == "timing"]
