@@ -93,7 +93,10 @@ def test_engine_weighted_jacobian_matches_finite_differences_of_the_smooth_chain
     th = p.nominal[p.free].copy()
     th[p.free_names.index("backlash.c_r")] = 0.04
     th[p.free_names.index("backlash.c_l")] = -0.05
-    th[p.free_names.index("time_delay.delay")] = 0.005
+    # 2.65 samples: at a whole or half sample the play's memory (a maximum over rows of the
+    # delayed input) has kinks in the delay where two rows of a turn symmetric about a
+    # half-sample time cross, and the derivative there is one-sided
+    th[p.free_names.index("time_delay.delay")] = 0.0053
     J = pr.weighted_jacobian(th)                          # (channels, rows, params), / σ
     model = fitter.model(names)
     sig = np.array([fitter.sigma[c] for c in fitter.plant.channels])[:, None]
