@@ -11,7 +11,11 @@ interpolates the full-rate series, not the decimated one).
 plant's smooth CasADi chain ŷ_c(θ) with θ = (free nominal parameters, parameters of E); the
 calibration engine (:class:`~exo_opt.calibration.CalibrationProblem`) sets it up once and
 re-solves it for every start, blocked fold and block bootstrap (only rows and warm starts
-change). It solves the weighted MAP problem
+change). For a plant whose smooth chain takes the recorded data as arguments
+(:meth:`~exo_opt.diagnosis.plant.Plant.smooth_template`), the set-up problem is kept on the
+plant and rebound to every later recording whose fitting copy has the same shape (padded to
+:data:`PAD_ROWS`), so a second recording of a protocol builds nothing. It solves the
+weighted MAP problem
 
     min_θ  ½ Σ_c Σ_k ((ŷ_c(θ)_k − y_ck)/σ_c)²  +  ½ Σ_j ((θ_j − off_j)/σ_p,j)²,  lower ≤ θ ≤ upper
 
