@@ -459,21 +459,25 @@ class CalibrationProblem:
     def _lm_data(self, rows: np.ndarray, A: np.ndarray) -> list:
         """The data arguments (U, A, Y, W) of the ``lm`` functions as CasADi DMs, for rows
         already :meth:`_prepare`-d, each converted once (a 40 000-entry conversion costs
-        milliseconds, more than a Gauss–Newton iteration): U and Y once per problem for a
-        trajectory model (once per rows for a pointwise one), W once per rows, A per start."""
+        milliseconds, more than a Gauss–Newton iteration): for a trajectory model U and Y once
+        per recording and columns — kept on the recording, so the problems of several models
+        fitted to one recording share them — (once per rows for a pointwise one), W once per
+        rows, A per start."""
         U_all, Y_all, W, _, _ = self._prep[rows.tobytes()]
         cache = self.__dict__.setdefault("_dm", {})
         if len(cache) > 16:
             cache.clear()
+        shared = cache if self.model.pointwise else self.data.__dict__.setdefault("_lm_dm", {})
         same = rows.tobytes() if self.model.pointwise else b""
+        cols = (tuple(s.column for s in self.inputs), tuple(c.column for c in self.fit_channels))
 
-        def dm(name, key, arr):
-            if (name, key) not in cache:
-                cache[(name, key)] = ca.DM(arr.ravel(order="F"))
-            return cache[(name, key)]
+        def dm(store, name, key, arr):
+            if (name, key) not in store:
+                store[(name, key)] = ca.DM(arr.ravel(order="F"))
+            return store[(name, key)]
 
-        return [dm("U", same, U_all), dm("A", rows.tobytes() + A.tobytes(), A), dm("Y", same, Y_all),
-                dm("W", rows.tobytes(), W)]
+        return [dm(shared, "U", (cols, same), U_all), dm(cache, "A", rows.tobytes() + A.tobytes(), A),
+                dm(shared, "Y", (cols, same), Y_all), dm(cache, "W", rows.tobytes(), W)]
 
     def fit_rows(self, rng: np.random.Generator | None = None) -> np.ndarray:
         """Rows of the fit: the selection's draw, or for ``designed`` the optimal design's rows

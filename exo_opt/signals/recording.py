@@ -48,6 +48,11 @@ class Recording:
             raise DataError(f"{self.source}: columns of different lengths {sorted(lens)}")
         self.columns = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in self.columns.items()}
 
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_lm_dm", None)  # solver-side copies of the columns (calibration engine), rebuilt on use
+        return state
+
     @property
     def n(self) -> int:
         return len(next(iter(self.columns.values()))) if self.columns else 0
