@@ -9,11 +9,15 @@ heteroskedasticity- and autocorrelation-consistent sandwich (``covariance = "san
 the default) and the Gauss–Newton one inflated by one AR(1) factor (``"ar1"``). Per effect
 and parameter it prints how many true values fall inside θ̂ ± 1.96·se and the RMS of
 (θ̂ − θ)/se (1 for honest intervals; above 1: too narrow).
+
+``--encoder-bits B`` sets the simulated motor encoder's resolution (``none``: φ recorded
+without quantization; default the simulator's 12 bits) and ``--no-dequantize`` gives the
+model the recorded staircase as it is (``SEAPlant.dequantize = False``), to compare the
+intervals with and without the reconstruction of a quantized motor angle.
 """
 
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -25,16 +29,20 @@ HIDDEN = {"backlash": {"c_r": 3.5 * DEG, "c_l": -4.4 * DEG}, "coulomb_friction":
           "time_delay": {"delay": 0.008}}
 
 
-def study(n: int, duration: float = 16.0, log=print) -> dict:
+def study(n: int, duration: float = 16.0, log=print, encoder_bits: int | None | str = "default",
+          dequantize: bool = True) -> dict:
     """{effect: {parameter: {method: {"inside": k, "of": m, "rms_z": v}}}} over n recordings."""
     from exo_opt import System, effects as fx
-    from exo_opt.actuators.simulation import Simulator
+    from exo_opt.actuators.simulation import NoiseSettings, Simulator
     from exo_opt.diagnosis import DiagnosisSettings, FitSettings, SEAPlant, diagnose
     from exo_opt.diagnosis.cases import bench_excitation, hidden_case
     from exo_opt.diagnosis.fitting import Fitter
 
-    plant = SEAPlant.from_system(System.from_urdf(ROOT / "urdf" / "sea_testbed.urdf"))
-    sim = Simulator(plant.model)
+    plant = SEAPlant.from_system(System.from_urdf(ROOT / "urdf" / "sea_testbed.urdf"), dequantize=dequantize)
+    noise = NoiseSettings()
+    if encoder_bits != "default":
+        noise = replace(noise, motor_encoder_bits=encoder_bits)
+    sim = Simulator(plant.model, noise=noise)
     settings = DiagnosisSettings(fit=FitSettings(fit_samples=1000))
     exc = bench_excitation(duration)
     z = {e: {p: {"sandwich": [], "ar1": []} for p in v} for e, v in HIDDEN.items()}
@@ -66,4 +74,13 @@ def study(n: int, duration: float = 16.0, log=print) -> dict:
 
 
 if __name__ == "__main__":
-    study(int(sys.argv[1]) if len(sys.argv) > 1 else 4, float(sys.argv[2]) if len(sys.argv) > 2 else 16.0)
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("n", type=int, nargs="?", default=4, help="recordings per effect")
+    ap.add_argument("duration", type=float, nargs="?", default=16.0, help="recording length [s]")
+    ap.add_argument("--encoder-bits", default="default", help="motor encoder bits per turn, or none")
+    ap.add_argument("--no-dequantize", action="store_true", help="drive the model with the recorded staircase")
+    a = ap.parse_args()
+    bits = a.encoder_bits if a.encoder_bits == "default" else (None if a.encoder_bits == "none" else int(a.encoder_bits))
+    study(a.n, a.duration, encoder_bits=bits, dequantize=not a.no_dequantize)

@@ -447,8 +447,8 @@ class CalibrationProblem:
             else:
                 W = np.zeros_like(Y_all)
                 W[:, rows] = self.effective_weights(U_all)[:, rows]
-            cache[key] = (U_all, Y_all, W, {}, {})
-        U_all, Y_all, W, starts, _ = cache[key]
+            cache[key] = (U_all, Y_all, W, {})
+        U_all, Y_all, W, starts = cache[key]
         skey = theta_start.tobytes()
         if skey not in starts:
             if len(starts) > 4:
@@ -456,14 +456,20 @@ class CalibrationProblem:
             starts[skey] = (m.auxiliary(theta_start, U_all), m.latent_guess(theta_start, U_all))
         return (U_all, Y_all, W, *starts[skey])
 
-    def _lm_data(self, rows: np.ndarray, A: np.ndarray) -> list:
-        """The data arguments (U, A, Y, W) of the ``lm`` functions as CasADi DMs, for rows
-        already :meth:`_prepare`-d, each converted once (a 40 000-entry conversion costs
+    @staticmethod
+    def _par(U_all: np.ndarray, A: np.ndarray, Y_all: np.ndarray, W: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        """The NLP's parameter vector (U, A, Y, W, μ), column-major as the symbols are."""
+        return np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
+                               W.ravel(order="F"), mu])
+
+    def _lm_data(self, rows: np.ndarray, U_all: np.ndarray, Y_all: np.ndarray, W: np.ndarray,
+                 A: np.ndarray) -> list:
+        """The data arguments (U, A, Y, W) of the ``lm`` functions as CasADi DMs (the arrays
+        :meth:`_prepare` gives for ``rows``), each converted once (a 40 000-entry conversion costs
         milliseconds, more than a Gauss–Newton iteration): for a trajectory model U and Y once
         per recording and columns — kept on the recording, so the problems of several models
         fitted to one recording share them — (once per rows for a pointwise one), W once per
         rows, A per start."""
-        U_all, Y_all, W, _, _ = self._prep[rows.tobytes()]
         cache = self.__dict__.setdefault("_dm", {})
         if len(cache) > 16:
             cache.clear()
@@ -501,14 +507,12 @@ class CalibrationProblem:
         theta_full0 = p.full(th0)
         U_all, Y_all, W, A, Z0 = self._prepare(rows, theta_full0)
         mu = ((p.nominal[p.free] if prior_mean is None else prior_mean) - p.nominal[p.free]) / p.scale
-        par = np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
-                              W.ravel(order="F"), mu])
         x0 = np.concatenate([(th0 - p.nominal[p.free]) / p.scale, Z0.ravel(order="F")])
         t0 = time.perf_counter()
         if "lm" in nlp:
-            sol, st, xs, projected = self._lm(x0, self._lm_data(rows, A), mu)
+            sol, st, xs, projected = self._lm(x0, self._lm_data(rows, U_all, Y_all, W, A), mu)
         else:
-            sol, st, xs, projected = self._ipopt(x0, par)
+            sol, st, xs, projected = self._ipopt(x0, self._par(U_all, A, Y_all, W, mu))
         elapsed = time.perf_counter() - t0
         theta = p.full(p.nominal[p.free] + p.scale * xs[: p.n_free])
         Z = xs[p.n_free:].reshape((m.n_latent, -1), order="F") if nlp["nz"] else None
@@ -517,7 +521,7 @@ class CalibrationProblem:
                        elapsed, float(sol["f"]), rows, th0, Z, A,
                        eliminated=list(self.eliminated) if projected else [])
         if identifiability:
-            out.identifiability = self.identifiability(xs, par, theta)
+            out.identifiability = self.identifiability(xs, self._par(U_all, A, Y_all, W, mu), theta)
         return out
 
     def _lm(self, x0: np.ndarray, data: list, mu: np.ndarray):
@@ -580,10 +584,9 @@ class CalibrationProblem:
         U_all, Y_all, W, A, _ = self._prepare(every, p.full(th))
         xs = (th - p.nominal[p.free]) / p.scale
         if "lm" in nlp:
-            Jx = np.asarray(nlp["lm"]["rj"](xs, *self._lm_data(every, A))[1], dtype=float)
+            Jx = np.asarray(nlp["lm"]["rj"](xs, *self._lm_data(every, U_all, Y_all, W, A))[1], dtype=float)
         else:
-            par = np.concatenate([U_all.ravel(order="F"), A.ravel(order="F"), Y_all.ravel(order="F"),
-                                  W.ravel(order="F"), np.zeros(p.n_free)])
+            par = self._par(U_all, A, Y_all, W, np.zeros(p.n_free))
             if "jac" not in nlp:
                 nlp["jac"] = nlp.pop("jac_builder")()
             Jx = np.asarray(nlp["jac"](xs, np.zeros((0, 1)), par)[0], dtype=float)

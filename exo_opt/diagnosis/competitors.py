@@ -120,6 +120,15 @@ def competitor_sets(accepted: list[str], testable: list[str], max_effects: int,
     return out
 
 
+def _prior(plant: Plant, names: list[str]):
+    """θ components of an effect set with their priors: (defaults, finite-prior mask, prior σ
+    (1 where none), prior weights 1/σ (0 where none), prior means) [SI]."""
+    defaults = plant.parameter_defaults([fx.create(n) for n in names])
+    finite = np.array([np.isfinite(d.std) and d.std > 0 for d in defaults])
+    std = np.array([d.std if f else 1.0 for d, f in zip(defaults, finite)])
+    return defaults, finite, std, np.where(finite, 1.0 / std, 0.0), np.array([d.nominal for d in defaults])
+
+
 def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
     """Refine a fit on the full-rate exact simulation (the fitting copy's optimum is a few
     of its own standard errors from the full-rate one, and full-rate χ² differences between
@@ -136,16 +145,12 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
 
     if not fit.theta:
         return fit
-    defaults = plant.parameter_defaults([fx.create(n) for n in fit.names])
+    defaults, finite, std, w_prior, prior0 = _prior(plant, fit.names)
     keys = [d.name for d in defaults]
     lo = np.array([d.lower for d in defaults], dtype=float)
     hi = np.array([d.upper for d in defaults], dtype=float)
     x0 = np.clip(np.array([fit.theta.get(k, d.nominal) for k, d in zip(keys, defaults)]), lo, hi)
-    finite = np.array([np.isfinite(d.std) and d.std > 0 for d in defaults])
-    std = np.array([d.std if f else 1.0 for d, f in zip(defaults, finite)])
-    w_prior = np.where(finite, 1.0 / std, 0.0)
     scale = np.where(finite, std, np.maximum(np.abs(x0), 1e-3))
-    prior0 = np.array([d.nominal for d in defaults])
     n_nom = len(plant.nominal_defaults())
     rec, chans = fitter.rec, plant.channels
 
@@ -194,12 +199,11 @@ def polish_could_matter(plant: Plant, fitter: Fitter, best: Fit, fit: Fit, margi
     + delay, χ² 6.0·10⁶ against 4.1·10⁴), hence the factor 100."""
     if not fit.theta or fit.chi2 <= best.chi2:
         return True
-    defaults = plant.parameter_defaults([fx.create(n) for n in fit.names])
+    defaults, _, _, w_prior, prior0 = _prior(plant, fit.names)
     x = np.array([fit.theta[d.name] for d in defaults])
-    finite = np.array([np.isfinite(d.std) and d.std > 0 for d in defaults])
-    w2 = np.where(finite, 1.0 / np.array([d.std if f else 1.0 for d, f in zip(defaults, finite)]) ** 2, 0.0)
+    w2 = w_prior ** 2
     S, JtJ, _ = fitter.scores(fit)
-    g = S.sum(axis=0) - w2 * (x - np.array([d.nominal for d in defaults]))
+    g = S.sum(axis=0) - w2 * (x - prior0)
     H = JtJ + np.diag(w2)
     scale = np.sqrt(np.maximum(np.diag(H), 1e-300))
     step = np.linalg.lstsq(H / np.outer(scale, scale), g / scale, rcond=1e-12)[0] / scale

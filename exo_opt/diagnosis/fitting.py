@@ -351,14 +351,17 @@ class Fitter:
     def with_sigma(self, sigma: dict[str, float]) -> "Fitter":
         """The same fitting copies and smooth chains with other noise floors (engine problems,
         whose channel weights they set, are built anew)."""
+        other = self._derived()
+        other.sigma = dict(sigma)
+        other._setups = {}
+        return other
+
+    def _derived(self) -> "Fitter":
+        """A copy of this fitter without what depends on the noise floors or the recorded
+        channels: engine problems, score Jacobians, score contributions and fits."""
         other = Fitter.__new__(Fitter)
         other.__dict__.update(self.__dict__)
-        other.sigma = dict(sigma)
-        other._problems = {}
-        other._setups = {}
-        other._score_cache = {}
-        other._scores = {}
-        other._fits = {}
+        other._problems, other._score_cache, other._scores, other._fits = {}, {}, {}, {}
         return other
 
     def with_recording(self, rec: Recording) -> "Fitter":
@@ -371,15 +374,9 @@ class Fitter:
             if c in self.rec.columns and not np.array_equal(rec[c], self.rec[c]):
                 raise DataError(f"{rec.source or 'recording'}: column '{c}' differs from the fitted recording's; "
                                 "a fitter moves only to a recording of the same experiment")
-        other = Fitter.__new__(Fitter)
-        other.__dict__.update(self.__dict__)
+        other = self._derived()
         other.rec = rec
-        other._copies = {}
-        other._copy_of = {}
-        other._problems = {}
-        other._score_cache = {}
-        other._scores = {}
-        other._fits = {}
+        other._copies, other._copy_of = {}, {}
         other.n_solves, other.solve_time, other.setup_time = 0, 0.0, 0.0
         other.n_setups = 0
         return other
