@@ -8,6 +8,8 @@ per effect in RECOVERY (relative, or absolute where the parameter is small).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -161,15 +163,27 @@ def test_smooth_chain_matches_exact_simulation_on_the_fitting_rows(plant, sim):
 
     rec = _case(sim, [], seed=4).recording
     f = Fitter(plant, rec, noise_floor(plant, rec), FitSettings(fit_samples=800))
+    full = Fitter(dataclasses.replace(plant, delay_window=None), rec, noise_floor(plant, rec), FitSettings(fit_samples=800))
     names = ["time_delay", "backlash", "sensor_offset", "series_compliance"]
     cp, base = f.copy(names), f.copy(["backlash"])  # the delay's rows after each turning point
     assert base.n < cp.n < 2 * 800 and set(base.rows) < set(cp.rows)
     assert np.sum(cp.weights ** 2) == pytest.approx(cp.n)
-    m = f.model(names)
     theta = np.array([0.0063, 2.0 * DEG, -2.5 * DEG, 1.5 * DEG, 0.1])
-    Y, _ = m.symbolic(ca.DM(theta), None, None, None)
-    # the exact simulation runs at the full rate; the smooth chain only on the kept rows
-    assert np.allclose(np.array(ca.DM(Y)), m.predict(theta), atol=3e-5)
+    late = np.array([0.0163, 2.0 * DEG, -2.5 * DEG, 1.5 * DEG, 0.1])
+    # delay windows of 6 samples of 2 ms: "off" and 6.3 ms in the first (0 … 12 ms), 16.3 ms
+    # (8.15 samples) in the one centred on 8 samples (10 … 22 ms)
+    assert (f.window(names, {}), f.window(names, theta), f.window(names, late)) == (0, 0, 5)
+    # the exact simulation runs at the full rate; the smooth chain only on the kept rows: in
+    # each delay's window (its own rows and lags), and with the whole delay range at once
+    for m, th in ((f.model(names), theta), (f.model(names, 5), late), (full.model(names), theta),
+                  (full.model(names), late)):
+        Y, _ = m.symbolic(ca.DM(th), None, None, None)
+        assert np.allclose(np.array(ca.DM(Y)), m.predict(th), atol=3e-5)
+    # a window leaves out the rows only other delays need, and continues its interpolation
+    # linearly beyond its ends (16.3 ms is 2.15 samples past the first window)
+    assert f.copy(names, 5).n < full.copy(names).n
+    Y, _ = f.model(names).symbolic(ca.DM(late), None, None, None)
+    assert not np.allclose(np.array(ca.DM(Y)), f.model(names).predict(late), atol=3e-5)
 
 
 def test_quadrature_weights_represent_the_whole_recording():

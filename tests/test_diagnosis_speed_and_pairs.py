@@ -163,3 +163,30 @@ def test_problem_rebinding_rejects_another_model_or_other_channels():
         pr.with_data(pr.data, model=f.model(["sensor_offset"]))
     with pytest.raises(ProblemError, match="outputs and uses"):
         pr.with_data(pr.data, channels=[Channel("tau", sigma=1.0)])
+
+
+@pytest.mark.parametrize("delay", [0.0041, 0.0171])
+def test_a_delay_fitted_in_windows_matches_the_whole_range_fit(plant, sim, delay):
+    # the windowed fit (rows and lags of 6 samples of delay around the current value, moved
+    # when the solution leaves them) against the fit on every lag of the 30 ms range at once:
+    # the same effect set from the same starts; the two use different fitting rows, so they
+    # agree to a fraction of a standard error, not to the digit
+    import dataclasses
+
+    effs = [fx.create("backlash", c_r=2 * DEG, c_l=-2.5 * DEG), fx.create("time_delay", delay=delay)]
+    rec = Recording(hidden_case(sim, effs, bench_excitation(16.0), 16.0, seed=5).recording.columns)
+    sig = noise_floor(plant, rec)
+    names = ["time_delay", "backlash"]
+    win = Fitter(plant, rec, sig, FitSettings(fit_samples=1000))
+    full = Fitter(dataclasses.replace(plant, delay_window=None), rec, sig, FitSettings(fit_samples=1000))
+    a = win.fit(names, {}, also_from=["time_delay"])
+    b = full.fit(names, {}, also_from=["time_delay"])
+    assert full.n_solves == 2  # one solve per start
+    # from "off" (window 0 … 12 ms) a 17 ms delay is reached by moving the window
+    assert win.n_solves > 2 or delay < 0.012
+    k0 = win.window(names, a.theta)
+    assert k0 * win.dt <= a.theta["time_delay.delay"] <= (k0 + plant.delay_window) * win.dt
+    assert a.theta["time_delay.delay"] == pytest.approx(delay, abs=5 * b.se["time_delay.delay"])
+    for k in a.theta:
+        assert abs(a.theta[k] - b.theta[k]) <= 1.0 * b.se[k], k
+    assert abs(a.chi2 - b.chi2) <= 10.0 and a.chi2 / a.n < 1.1  # χ² per sample ≈ 1 at the noise floor

@@ -173,7 +173,7 @@ class SEAJointModel:
 
     # ------------------------------------------------------------------- smooth
     def smooth_build(self, effects: list[Effect], dt: float, eps_phi: float = 2e-3, eps_q: float = 5e-4,
-                     newton_steps: int = 8, max_delay: float | None = None):
+                     newton_steps: int = 8, max_delay: float | None = None, window: int | None = None):
         """Callable build(θ, U) -> Y: the smooth chain as CasADi expressions.
 
         U: motor angle row φ (1×N, numeric or CasADi) sampled every dt [s], or — for any
@@ -185,6 +185,12 @@ class SEAJointModel:
         Non-smooth parts are smoothed: play corners over eps_phi [rad of φ], stick/slip
         corners over eps_q [rad of q]; the spring equilibrium uses ``newton_steps`` unrolled
         Newton steps; delays up to ``max_delay`` [s] (default: the parameter's upper bound).
+        ``window`` (W samples, with a timing effect): U is a windowed lag matrix of
+        :meth:`smooth_inputs` — W + 2 lags starting k₀ samples back, then a row holding the
+        window's start k₀·dt [s] — and the delay interpolates inside k₀·dt … (k₀ + W)·dt
+        (continued linearly beyond, :meth:`~exo_opt.effects.time_delay.TimeDelay.window_weights`:
+        a fit that leaves the window is moved to another, whose lags are other data for the
+        same function).
         """
         effects = list(effects)
         self.check_effects(effects)
@@ -203,8 +209,11 @@ class SEAJointModel:
             n = u.shape[0]
             for e in by("timing"):
                 top = max_delay if max_delay is not None else e.parameters[0].upper
-                u = (e.smooth_shift(u, e.delay(vals[e.name]), dt, top) if U.shape[0] == 1 else
-                     e.smooth_lagged(U, e.delay(vals[e.name]), dt, top))
+                if window is not None:
+                    u = e.smooth_lagged(U[:-1, :], e.delay(vals[e.name]) - U[-1, 0], dt, window * dt, window)
+                else:
+                    u = (e.smooth_shift(u, e.delay(vals[e.name]), dt, top) if U.shape[0] == 1 else
+                         e.smooth_lagged(U, e.delay(vals[e.name]), dt, top))
             for e in by("transmission"):
                 u = e.smooth(u, vals[e.name], eps_phi)
             q_tilde = alpha * u
@@ -268,19 +277,26 @@ class SEAJointModel:
         return model
 
     def smooth_inputs(self, t: np.ndarray, phi: np.ndarray, effects: list[Effect],
-                      rows: np.ndarray | None = None, max_delay: float | None = None) -> np.ndarray:
+                      rows: np.ndarray | None = None, max_delay: float | None = None,
+                      window: tuple[int, int] | None = None) -> np.ndarray:
         """The input matrix U :meth:`smooth_build` reads for a recorded φ(t) [rad] (uniformly
         sampled) at the samples ``rows`` (default all): the row φ[rows] (1 × n), or with a
         timing effect among ``effects`` its lag matrix (``lag_count(dt, max_delay)`` × n, row j
-        φ j full-rate samples before each row), so a delay interpolates the full-rate input."""
+        φ j full-rate samples before each row), so a delay interpolates the full-rate input.
+        ``window`` = (k₀, W) [samples]: only the W + 2 lags k₀ … k₀ + W + 1 (delays k₀·dt …
+        (k₀ + W)·dt) and a last row k₀·dt [s] (``smooth_build(..., window=W)``)."""
         phi = np.asarray(phi, dtype=float)
         sel = np.arange(phi.size) if rows is None else np.asarray(rows, dtype=int)
         timing = [e for e in effects if e.stage == "timing"]
         if not timing:
             return phi[sel][None, :]
         dt = float(np.median(np.diff(np.asarray(t, dtype=float))))
+        cls = type(timing[0])
+        if window is not None:
+            k0, W = (int(v) for v in window)
+            return np.vstack([cls.lag_matrix(phi, sel, W + 2, k0), np.full((1, sel.size), k0 * dt)])
         top = max_delay or max(e.parameters[0].upper for e in timing)
-        return type(timing[0]).lag_matrix(phi, sel, type(timing[0]).lag_count(dt, top))
+        return cls.lag_matrix(phi, sel, cls.lag_count(dt, top))
 
     def smooth_template(self, effects: list[Effect], dt: float, shape: tuple[int, int], **kw) -> ca.Function:
         """CasADi SX Function (θ, U) -> (q, τ) of :meth:`smooth_build` with the input matrix U

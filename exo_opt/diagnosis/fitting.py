@@ -148,6 +148,11 @@ built effect model."""
 SHARED_MODELS = 64
 """Built effect models (templates and set-up engine problems) a plant keeps at most."""
 
+WINDOW_MOVES = 8
+"""Times a solve may move to another fitting window before it is taken where it stopped
+(:meth:`Fitter._solve_in_windows`; a delay crosses the 30 ms range in 5 moves of 3 samples)."""
+"""Built effect models (templates and set-up engine problems) a plant keeps at most."""
+
 
 def with_values(names: list[str], param_names: list[str], theta: np.ndarray) -> list[fx.Effect]:
     """Effect objects with values taken from a θ vector (components ``effect.param``)."""
@@ -336,6 +341,7 @@ class Fitter:
         self.sigma = dict(sigma)
         self.settings = settings or FitSettings()
         self.universe = canonical(universe if universe is not None else plant.candidates)
+        self.dt = float(np.median(np.diff(rec.t))) if len(rec) > 1 else 1.0
         self.decimate = self._decimation()
         self._copies: dict[tuple, FittingCopy] = {}
         self._copy_of: dict[tuple, tuple] = {}               # effect set -> key of its copy
@@ -345,6 +351,7 @@ class Fitter:
         self._score_cache: dict[tuple, np.ndarray] = {}       # nuisance Jacobians of the score test
         self._scores: dict[tuple, tuple] = {}                 # full-rate score contributions of fits
         self._fits: dict[tuple, Fit] = {}                     # fits by their arguments
+        self._windowed: dict[tuple, tuple] = {}               # effect set -> (effects, fitted in windows?)
         self.n_solves, self.solve_time, self.setup_time = 0, 0.0, 0.0
         self.n_setups = 0                                      # engine problems this fitter set up
 
@@ -393,28 +400,51 @@ class Fitter:
             dec = max(dec, int(np.ceil(n / max(2 * budget - extra, budget // 3))))
         return dec
 
-    def copy(self, names) -> FittingCopy:
-        """The fitting copy of an effect set (shared by the sets that keep the same rows and
-        read the same inputs)."""
+    def window(self, names, values) -> int | None:
+        """The fitting window of an effect set at parameter values ``values`` ({component:
+        value}, or an array over :meth:`active`'s components) — the plant's
+        :meth:`~exo_opt.diagnosis.plant.Plant.fitting_window`; None: the set has one copy."""
+        key = tuple(names)
+        if key not in self._windowed:  # sets the plant never windows are asked once
+            effs = [fx.create(n) for n in canonical(names)]
+            self._windowed[key] = (effs, self.plant.fitting_window(effs, {}, self.dt) is not None)
+        effs, windowed = self._windowed[key]
+        if not windowed:
+            return None
+        if not isinstance(values, Mapping):
+            values = dict(zip(self.active(names), np.asarray(values, dtype=float)))
+        return self.plant.fitting_window(effs, values, self.dt)
+
+    def copy(self, names, window: int | None = None) -> FittingCopy:
+        """The fitting copy of an effect set (in a window of the plant's
+        :meth:`~exo_opt.diagnosis.plant.Plant.fitting_window`; shared by the sets that keep the
+        same rows and read the same inputs)."""
         names = tuple(canonical(names))
-        if names in self._copy_of:
-            return self._copies[self._copy_of[names]]
+        window = self.window(names, {}) if window is None else window
+        if (names, window) in self._copy_of:
+            return self._copies[self._copy_of[(names, window)]]
         effs = [fx.create(n) for n in names]
-        rows = np.asarray(self.plant.fitting_rows(self.rec, self.decimate, effs), dtype=int)
-        U = self.plant.smooth_inputs(self.rec, effs, rows)
-        key = (rows.tobytes(), None if U is None else U.shape)
+        if window is None:
+            rows = np.asarray(self.plant.fitting_rows(self.rec, self.decimate, effs), dtype=int)
+            U = self.plant.smooth_inputs(self.rec, effs, rows)
+            size = None
+        else:
+            rows = np.asarray(self.plant.fitting_rows(self.rec, self.decimate, effs, window=window), dtype=int)
+            U = self.plant.smooth_inputs(self.rec, effs, rows, window=window)
+            size = self.plant.window_rows_bound(self.rec, self.decimate, effs)
+        key = (rows.tobytes(), None if U is None else U.shape, window)
         if key not in self._copies:
             w = quadrature_weights(rows, len(self.rec))
             cols = {c: w * self.rec[c][rows] for c in self.plant.channels}
             inputs = None
             if U is not None:
-                pad = -rows.size % PAD_ROWS
+                pad = -(size or rows.size) % PAD_ROWS + (size or rows.size) - rows.size
                 inputs = np.vstack([np.pad(w, (0, pad)), np.pad(np.asarray(U, dtype=float), ((0, 0), (0, pad)), mode="edge")])
                 cols = {c: np.pad(v, (0, pad)) for c, v in cols.items()}
                 cols.update({"w": inputs[0], **{f"u{j}": inputs[1 + j] for j in range(U.shape[0])}})
             self._copies[key] = FittingCopy(rows, w, rows % self.decimate == 0,
                                             EngineRecording(cols, self.rec.source or "recording"), inputs)
-        self._copy_of[names] = key
+        self._copy_of[(names, window)] = key
         return self._copies[key]
 
     def _shared(self, key: tuple, cp: FittingCopy) -> dict:
@@ -443,26 +473,32 @@ class Fitter:
                 raise UnknownName("candidate effect", n, self.universe, where="fit")
         return tuple(names)
 
-    def model(self, names) -> EffectModel:
-        """The smooth chain of an effect set on its fitting rows (built once)."""
+    def model(self, names, window: int | None = None) -> EffectModel:
+        """The smooth chain of an effect set on its fitting rows (in ``window``, default that of
+        "off"; built once)."""
         key = self._check(names)
-        if key not in self._models:
+        window = self.window(key, {}) if window is None else window
+        if (key, window) not in self._models:
             t0 = time.perf_counter()
-            cp = self.copy(key)
+            cp = self.copy(key, window)
             template = None if cp.inputs is None else self._shared(key, cp)["template"]
-            self._models[key] = EffectModel(self.plant, list(key), self.rec, cp.rows, cp.weights, template, cp.inputs)
+            self._models[(key, window)] = EffectModel(self.plant, list(key), self.rec, cp.rows, cp.weights, template,
+                                                      cp.inputs)
             self.setup_time += time.perf_counter() - t0
-        return self._models[key]
+        return self._models[(key, window)]
 
-    def problem(self, names) -> CalibrationProblem:
-        """The engine problem of an effect set (built and set up once, re-solved after)."""
+    def problem(self, names, window: int | None = None) -> CalibrationProblem:
+        """The engine problem of an effect set (built and set up once, re-solved after; the
+        copies of other windows and recordings rebind its data)."""
         key = self._check(names)
-        if key not in self._problems and key in self._setups:
-            self._problems[key] = self._setups[key].with_data(self.copy(key).data)
-        if key not in self._problems:
-            model = self.model(key)
+        window = self.window(key, {}) if window is None else window
+        if (key, window) not in self._problems and key in self._setups:
+            self._problems[(key, window)] = self._setups[key].with_data(
+                self.copy(key, window).data, model=None if window is None else self.model(key, window))
+        if (key, window) not in self._problems:
+            model = self.model(key, window)
             t0 = time.perf_counter()
-            cp = self.copy(key)
+            cp = self.copy(key, window)
             channels = [Channel(c, sigma=self.sigma[c]) for c in self.plant.channels]
             shared = None if cp.inputs is None else self._shared(key, cp)
             if shared is not None and shared["problem"] is not None:
@@ -478,9 +514,9 @@ class Fitter:
                 self.n_setups += 1
                 if shared is not None:
                     shared["problem"] = pr
-            self._problems[key] = self._setups[key] = pr
+            self._problems[(key, window)] = self._setups[key] = pr
             self.setup_time += time.perf_counter() - t0
-        return self._problems[key]
+        return self._problems[(key, window)]
 
     def active(self, names) -> list[str]:
         """θ components fitted for an effect set: free nominal parameters and the set's."""
@@ -510,9 +546,7 @@ class Fitter:
         act = self.active(names)
         if not act:
             return self.evaluate(names, {})
-        pr = self.problem(names)
-        p = pr.params
-        rows = self.copy(names).select(train)
+        p = self.problem(names).params
         starts = [dict(start or {})]
         nominal = self.plant.nominal_defaults()
         if not names and nominal and self.settings.nominal_starts:
@@ -523,43 +557,82 @@ class Fitter:
         if also_from:
             starts.append({**starts[0], **{f"{n}.{q.name}": q.large for n in also_from
                                            for q in fx.effect_class(n).parameters}})
-        sol = None
+        sols = []
         for st in starts:
             th0 = p.nominal.copy()
             for k, v in st.items():
                 if k in p.names:
                     th0[p.names.index(k)] = v
-            t0 = time.perf_counter()
-            s = pr.solve(theta_start=th0[p.free], rows=rows, identifiability=False)
-            self.n_solves += 1
-            self.solve_time += time.perf_counter() - t0
-            if sol is None or s.cost < sol.cost:
-                sol = s
+            sols.append(self._solve_in_windows(names, th0, train))
+        f = None
+        if len({w for _, w in sols}) == 1:  # one copy: the lower MAP cost on it wins
+            sol = min(sols, key=lambda x: x[0].cost)[0]
+        else:  # costs on different rows do not compare: the exact full-rate MAP objective decides
+            best = None
+            for s, _ in sols:
+                th = {k: float(s.theta[p.names.index(k)]) for k in act}
+                e = self.evaluate(names, th)
+                obj = e.chi2 + self._prior_chi2(names, th)
+                if best is None or obj < best[0]:
+                    best, sol, f = (obj,), s, e
         theta = {k: float(sol.theta[p.names.index(k)]) for k in act}
         if not evaluate:
             return Fit(names, theta, {}, {}, {}, np.nan, 0, np.nan, len(act), sol.success, sol.iterations, sol.time_s)
-        f = self.evaluate(names, theta)
-        if rows is None:  # computed when first read
+        f = f if f is not None else self.evaluate(names, theta)
+        if train is None:  # computed when first read
             f.se = Deferred(lambda: self.standard_errors(f))
             f.intervals = Deferred(lambda: intervals_95(theta, f.se))
         f.success, f.iterations, f.time_s = sol.success, sol.iterations, sol.time_s
         return f
 
+    def _solve_in_windows(self, names: list[str], th0: np.ndarray, train) -> tuple:
+        """One solve of a set from θ₀ (the engine's full θ vector) on the fitting rows inside
+        ``train``, in the plant's fitting window of θ₀; a solution that leaves its window is
+        solved again from there in the window it moved to (the plant's
+        :meth:`~exo_opt.diagnosis.plant.Plant.fitting_window`), until it stays. Returns
+        (solution, window)."""
+        pr = self.problem(names)
+        names_all = pr.params.names
+        window = self.window(names, dict(zip(names_all, th0)))
+        effs = [fx.create(n) for n in canonical(names)]
+        for _ in range(WINDOW_MOVES + 1):
+            pr = self.problem(names, window)
+            rows = self.copy(names, window).select(train)
+            t0 = time.perf_counter()
+            s = pr.solve(theta_start=th0[pr.params.free], rows=rows, identifiability=False)
+            self.n_solves += 1
+            self.solve_time += time.perf_counter() - t0
+            nxt = None if window is None else self.plant.fitting_window(effs, dict(zip(names_all, s.theta)), self.dt,
+                                                                         current=window)
+            if nxt is None or nxt == window:
+                break
+            window, th0 = nxt, np.asarray(s.theta, dtype=float).copy()
+        return s, window
+
+    def _prior_chi2(self, names, theta: dict[str, float]) -> float:
+        """Σ ((θ − μ)/σ_prior)² over the components of a set with a finite prior."""
+        out = 0.0
+        for d in self.plant.parameter_defaults([fx.create(n) for n in canonical(names)]):
+            if np.isfinite(d.std) and d.std > 0 and d.name in theta:
+                out += ((theta[d.name] - d.nominal) / d.std) ** 2
+        return float(out)
+
     def _weighted_jacobian(self, names, theta: np.ndarray) -> np.ndarray:
         """Jacobian of the weighted fitting residuals w(ŷ − y)/σ (channel-major rows): the
         engine problem's own Jacobian with the ``lm`` solver (every component of θ is free
         there), else the smooth chain's (:meth:`EffectModel.jacobian`)."""
+        w = self.window(names, theta)
         if self.settings.solver == "lm":
-            pr = self.problem(names)
+            pr = self.problem(names, w)
             if pr.params.n_free == len(theta):
                 t0 = time.perf_counter()
-                J = pr.weighted_jacobian(np.asarray(theta, dtype=float))[:, : self.copy(names).n]  # padding off
+                J = pr.weighted_jacobian(np.asarray(theta, dtype=float))[:, : self.copy(names, w).n]  # padding off
                 self.setup_time += time.perf_counter() - t0
                 return J.reshape(-1, J.shape[2])
         t0 = time.perf_counter()
-        J = self.model(names).jacobian(theta)
+        J = self.model(names, w).jacobian(theta)
         self.setup_time += time.perf_counter() - t0
-        return J / np.repeat([self.sigma[c] for c in self.plant.channels], self.copy(names).n)[:, None]
+        return J / np.repeat([self.sigma[c] for c in self.plant.channels], self.copy(names, w).n)[:, None]
 
     def standard_errors(self, f: Fit) -> dict[str, float]:
         """Standard errors of a full fit [SI] (``FitSettings.covariance``): the sandwich
@@ -575,10 +648,10 @@ class Fitter:
         priors) of the quadrature Jacobian scaled to the full recording (×√(N/n_fit)) with
         the full-rate residual variance χ²/N, inflated by √(N/N_eff) for autocorrelation
         (one AR(1) factor for every parameter)."""
-        m = self.model(f.names)
+        m = self.model(f.names, self.window(f.names, f.theta))
         names = m.parameter_names()
         th = np.array([f.theta[k] for k in names])
-        J = self._weighted_jacobian(f.names, th) * np.sqrt(len(self.rec) / self.copy(f.names).n)
+        J = self._weighted_jacobian(f.names, th) * np.sqrt(len(self.rec) / self.copy(f.names, self.window(f.names, th)).n)
         c_full = f.chi2 / max(f.n - len(names), 1)
         std = np.array([d.std for d in m.parameter_defaults()])
         ident = analyze(J, names, np.ones(len(names)), std, th, c_full * max(J.shape[0] - len(names), 1))
@@ -600,13 +673,13 @@ class Fitter:
         sandwich's variance is that of the decimated fit: for a white residual c_k ≈ d (the
         decimation) and Var ≈ d Σ_t s_t s_tᵀ, d times the full-rate value; for a residual
         correlated over more than d samples the two agree."""
-        m = self.model(f.names)
+        m = self.model(f.names, self.window(f.names, f.theta))
         names = m.parameter_names()
         th = np.array([f.theta[k] for k in names])
         key = (tuple(f.names), th.tobytes())
         if key in self._scores:
             return self._scores[key]
-        cp = self.copy(f.names)
+        cp = self.copy(f.names, self.window(f.names, th))
         chans = self.plant.channels
         Jw = self._weighted_jacobian(f.names, th).reshape(len(chans), cp.n, len(names)) / cp.weights[None, :, None]
         n = len(self.rec)
@@ -660,7 +733,7 @@ class Fitter:
         one (friction) the narrower. White residuals and no prior give back the plain
         c·(JᵀJ)⁻¹ with c = χ²/N. A direction neither data nor prior fix has an infinite
         error, as in :func:`~exo_opt.calibration.identifiability.analyze`."""
-        m = self.model(f.names)
+        m = self.model(f.names, self.window(f.names, f.theta))
         names = m.parameter_names()
         if not names:
             return {}
@@ -705,11 +778,11 @@ class Fitter:
         set_ = current.names + [candidate]
         defaults = self.plant.parameter_defaults([fx.create(n) for n in canonical(set_)])
         names = [d.name for d in defaults]
-        th = np.array([current.theta.get(d.name, d.nominal) for d in defaults])
+        th = _probe(np.array([current.theta.get(d.name, d.nominal) for d in defaults]), names, candidate)
         chans = self.plant.channels
-        cp = self.copy(set_)
+        cp = self.copy(set_, self.window(set_, th))
         r = np.concatenate([cp.weights * current.residuals[c][cp.rows] / self.sigma[c] for c in chans])
-        J = self._score_jacobian(current, set_, names, _probe(th, names, candidate), candidate)
+        J = self._score_jacobian(current, set_, names, th, candidate)
         cand = [k for k, n in enumerate(names) if n.split(".", 1)[0] == candidate]
         rest = [k for k in range(len(names)) if k not in cand]
         scale = np.sqrt(np.maximum(np.sum(J ** 2, axis=0), 1e-300))
@@ -747,7 +820,8 @@ class Fitter:
         kinks (the probe sits past the smoothing corners, see :func:`_probe`). Otherwise the
         smooth chain of ``set_`` is built and differentiated (:meth:`_weighted_jacobian`)."""
         chans = self.plant.channels
-        cp, cur = self.copy(set_), self.copy(current.names)
+        cp = self.copy(set_, self.window(set_, theta))
+        cur = self.copy(current.names, self.window(current.names, current.theta))
         if self.settings.solver != "lm" or not np.array_equal(cp.rows, cur.rows):
             return self._weighted_jacobian(set_, theta)
         J = np.zeros((len(chans) * cp.n, len(names)))

@@ -119,11 +119,27 @@ class Plant:
         state = dict(self.__dict__)
         state.pop("_shared_models", None)  # built effect models stay in their process
         state.pop("_motor_angles", None)
+        state.pop("_turning_points", None)
         return state
 
     def fitting_rows(self, rec: Recording, decimate: int, effects: list[fx.Effect]) -> np.ndarray:
         """Rows of the fitting copy: every ``decimate``-th row."""
         return np.arange(0, len(rec), max(1, int(decimate)))
+
+    def fitting_window(self, effects: list[fx.Effect], values: dict[str, float], dt: float,
+                       current: int | None = None) -> int | None:
+        """Optional: the window of an effect set's fitting copy at parameter values ``values``
+        ({component: value} [SI]; samples every dt [s]), for a plant whose fitting rows and
+        smooth inputs depend on where a parameter sits (a delay's lags): an integer the plant's
+        ``fitting_rows(..., window=)`` and ``smooth_inputs(..., window=)`` take. ``current``:
+        the window a fit was solved in — returned when the values are inside it, else the
+        window to solve in next. None (default): one copy serves every value."""
+        return None
+
+    def window_rows_bound(self, rec: Recording, decimate: int, effects: list[fx.Effect]) -> int | None:
+        """With :meth:`fitting_window`: the most fitting rows any window of the set keeps (its
+        copies are padded to that, so every window shares one built model)."""
+        return None
 
     def signals(self, rec: Recording) -> dict[str, np.ndarray]:
         raise NotImplementedError
@@ -190,7 +206,9 @@ class SEAPlant(Plant):
     fitting rows, and softplus corners, which drift by ε·log 2 per sample wherever the
     input stands still, cannot bias the rows kept densely around turning points); newton_steps: unrolled spring-equilibrium
     steps; max_delay: largest delay the smooth part can represent [s] (a fit pinned there is
-    implausible; the bench's latencies are a few ms); dequantize: drive the model with the
+    implausible; the bench's latencies are a few ms); delay_window: W [samples] — a set with
+    a delay is fitted on the rows and lags of delays k₀·dt … (k₀ + W)·dt around its current
+    value (:meth:`fitting_window`) instead of all of 0 … max_delay (None: all); dequantize: drive the model with the
     transition-time reconstruction of an encoder-quantized motor angle (:meth:`motor_angle`;
     a recording not on a lattice is used as it is).
     """
@@ -202,6 +220,7 @@ class SEAPlant(Plant):
     newton_steps: int = 3
     max_delay: float = 0.03
     dequantize: bool = True
+    delay_window: int | None = 6
 
     name = "sea_joint"
 
@@ -264,17 +283,67 @@ class SEAPlant(Plant):
             memo[key] = (rec, phi, phi if step is None else dequantize(phi, rec.t, step))
         return memo[key][2]
 
-    def smooth_inputs(self, rec, effects, rows):
-        """φ at the fitting rows, or its lag matrix with a delay (:meth:`~exo_opt.actuators.simulation.SEAJointModel.smooth_inputs`)."""
-        return self.model.smooth_inputs(rec.t, self.motor_angle(rec), list(effects), rows, self.max_delay)
+    def smooth_inputs(self, rec, effects, rows, window=None):
+        """φ at the fitting rows, or its lag matrix with a delay (:meth:`~exo_opt.actuators.simulation.SEAJointModel.smooth_inputs`;
+        ``window`` k₀: the lags of the window k₀ … k₀ + ``delay_window``)."""
+        return self.model.smooth_inputs(rec.t, self.motor_angle(rec), list(effects), rows, self.max_delay,
+                                        None if window is None else (window, self.delay_window))
+
+    def _windowed(self, effects, dt: float) -> bool:
+        """Whether a set's delay is fitted in windows (a timing effect, and a window narrower
+        than the delay range)."""
+        from exo_opt.effects.time_delay import TimeDelay
+
+        return (self.delay_window is not None and any(e.stage == "timing" for e in effects)
+                and int(self.delay_window) < TimeDelay.lag_count(dt, self.max_delay) - 2)
 
     def smooth_template(self, effects, dt, shape):
         f = self.model.smooth_template(list(effects), dt, shape, eps_phi=self.eps_phi, eps_q=self.eps_q,
-                                       newton_steps=self.newton_steps, max_delay=self.max_delay)
+                                       newton_steps=self.newton_steps, max_delay=self.max_delay,
+                                       window=int(self.delay_window) if self._windowed(effects, dt) else None)
         return f if f.is_a("SXFunction") else f.expand()
 
     def template_key(self):
-        return (id(self.model), self.eps_phi, self.eps_q, self.newton_steps, self.max_delay)
+        return (id(self.model), self.eps_phi, self.eps_q, self.newton_steps, self.max_delay, self.delay_window)
+
+    def fitting_window(self, effects, values, dt, current=None):
+        """k₀ of the delay window (:attr:`delay_window` W samples, lags k₀ … k₀ + W + 1) for
+        the delay T_d in ``values``: centred, k₀ = clip(round(T_d/dt) − ⌊W/2⌋, 0, J − W)
+        (J = ⌈max_delay/dt⌉). A fit solved in window ``current`` stays there when T_d is at
+        least half a sample inside each edge that is not the end of the range (beyond an edge
+        the window's interpolation is constant, so a fit stopped there moves on)."""
+        from exo_opt.effects.time_delay import TimeDelay
+
+        if not self._windowed(effects, dt):
+            return None
+        e = next(e for e in effects if e.stage == "timing")
+        W, J = int(self.delay_window), TimeDelay.lag_count(dt, self.max_delay) - 2
+        s = float(values.get(f"{e.name}.{e.parameters[0].name}", e.parameters[0].off)) / dt
+        if current is not None:
+            low_ok = current == 0 or s - current >= 0.5
+            high_ok = current + W >= J or current + W - s >= 0.5
+            if low_ok and high_ok:
+                return int(current)
+        return int(np.clip(round(s) - W // 2, 0, J - W))
+
+    def _turning(self, rec) -> tuple[np.ndarray, float]:
+        """(turning points of :meth:`motor_angle`, sample period [s]) of a recording, memoized."""
+        from exo_opt.signals.play import turning_points
+
+        memo = self.__dict__.setdefault("_turning_points", {})
+        phi = self.motor_angle(rec)
+        if id(rec) not in memo or memo[id(rec)][0] is not phi:
+            if len(memo) > 8:
+                memo.clear()
+            memo[id(rec)] = (phi, turning_points(phi), float(np.median(np.diff(rec.t))))
+        return memo[id(rec)][1], memo[id(rec)][2]
+
+    def window_rows_bound(self, rec, decimate, effects):
+        """Uniform rows plus W + 2 rows per turning point of φ (:func:`~exo_opt.signals.play.memory_rows`)."""
+        turning, dt = self._turning(rec)
+        if not self._windowed(effects, dt):
+            return None
+        return len(range(0, len(rec), max(1, int(decimate)))) + turning.size * (int(self.delay_window) + 2)
 
     def parameter_defaults(self, effects):
         """Effect parameters with the delay bounded by ``max_delay`` (what the smooth part
@@ -286,16 +355,20 @@ class SEAPlant(Plant):
                 d.upper = min(d.upper, self.max_delay)
         return out
 
-    def fitting_rows(self, rec, decimate, effects):
+    def fitting_rows(self, rec, decimate, effects, window=None):
         """Uniform decimation plus every turning point of φ (play and stick/slip memory stay
         exact) and, with a timing effect among ``effects``, the rows a delay of up to
-        ``max_delay`` needs after each turning point (:func:`exo_opt.signals.play.memory_rows`)."""
+        ``max_delay`` needs after each turning point (:func:`exo_opt.signals.play.memory_rows`);
+        ``window`` k₀ (:meth:`fitting_window`): only the rows k₀ … k₀ + W + 1 after each, those
+        the delays of that window need."""
         from exo_opt.effects.time_delay import TimeDelay
         from exo_opt.signals.play import memory_rows
 
-        dt = float(np.median(np.diff(rec.t)))
+        turning, dt = self._turning(rec)
+        if window is not None:
+            return memory_rows(self.motor_angle(rec), decimate, int(self.delay_window) + 1, int(window), turning)
         after = TimeDelay.lag_count(dt, self.max_delay) - 1 if any(e.stage == "timing" for e in effects) else 0
-        return memory_rows(self.motor_angle(rec), decimate, after)
+        return memory_rows(self.motor_angle(rec), decimate, after, turning=turning)
 
     @property
     def input_units(self) -> dict[str, str]:

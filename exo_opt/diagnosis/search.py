@@ -603,9 +603,9 @@ class Workflow:
         if not self.plant.nominal_defaults():
             return float(sum(np.sum(v ** 2) for v in delta.values())) / per
         f = self.fitter
-        cp = f.copy(base.names)
+        cp = f.copy(base.names, f.window(base.names, base.theta))
         d = np.concatenate([cp.weights * delta[c][cp.rows] for c in chans])
-        names = f.model(base.names).parameter_names()
+        names = f.active(base.names)
         th = np.array([base.theta[k] for k in names])
         J = f._weighted_jacobian(base.names, th)[:, :len(self.plant.nominal_defaults())]
         d = d - J @ np.linalg.lstsq(J, d, rcond=None)[0]

@@ -46,6 +46,20 @@ class TimeDelay(Effect):
         return int(np.ceil(max_delay / dt - 1e-9)) + 2
 
     @staticmethod
+    def window_weights(delay, dt: float, width: int) -> list:
+        """Weights w_j, j = 0..W+1, of x(t_i − T_d) = Σ_j w_j x_{i−j} inside a window of W
+        samples (delays 0 … W·dt of the window's lags, :meth:`lag_matrix` with ``first``):
+        the linear interpolation of :meth:`lag_weights`, continued linearly beyond the
+        window's ends instead of held (s = T_d/dt, k = clip(⌊s⌋, 0, W − 1), φ = s − k):
+        a fit that crosses an end keeps a slope to follow and is then moved to the window
+        it reached, whose lags are other data."""
+        W = int(width)
+        s = delay / dt
+        k = ca.if_else(s < 0, 0, ca.if_else(s > W - 1, W - 1, ca.floor(s)))
+        frac = s - k
+        return [(1 - frac) * (k == j) + (frac * (k == j - 1) if j > 0 else 0) for j in range(W + 2)]
+
+    @staticmethod
     def lag_weights(delay, dt: float, max_delay: float) -> list:
         """Interpolation weights w_j(T_d), j = 0..J+1, of x(t_i − T_d) = Σ_j w_j x_{i−j}.
 
@@ -63,20 +77,22 @@ class TimeDelay(Effect):
         return [(1 - frac) * (k == j) + (frac * (k == j - 1) if j > 0 else 0) for j in range(n_lags)]
 
     @staticmethod
-    def lag_matrix(x: np.ndarray, rows: np.ndarray, n_lags: int) -> np.ndarray:
-        """(n_lags × len(rows)) numeric lags of a full-rate series: L[j, i] = x[rows_i − j]
-        (x₀ before the first sample)."""
+    def lag_matrix(x: np.ndarray, rows: np.ndarray, n_lags: int, first: int = 0) -> np.ndarray:
+        """(n_lags × len(rows)) numeric lags of a full-rate series: L[j, i] = x[rows_i − first − j]
+        (x₀ before the first sample); ``first`` > 0 starts the lags at that many samples (a
+        window of delays first·dt … (first + n_lags − 2)·dt)."""
         x = np.asarray(x, dtype=float)
-        idx = np.asarray(rows, dtype=int)[None, :] - np.arange(n_lags)[:, None]
+        idx = np.asarray(rows, dtype=int)[None, :] - int(first) - np.arange(n_lags)[:, None]
         return x[np.maximum(idx, 0)]
 
     @staticmethod
-    def smooth_lagged(L, delay, dt: float, max_delay: float):
+    def smooth_lagged(L, delay, dt: float, max_delay: float, window: int | None = None):
         """x(t_i − T_d) (n×1) from the lags L (n_lags × n, numeric or CasADi; row j holds x
         j full-rate samples before each evaluated sample, see :meth:`lag_matrix`). The
         evaluated samples may be any subset of the full-rate series (a decimated copy keeps
-        the exact full-rate interpolation)."""
-        w = TimeDelay.lag_weights(delay, dt, max_delay)
+        the exact full-rate interpolation). ``window`` W: L holds the lags of a window
+        (:meth:`window_weights`; ``max_delay`` unused)."""
+        w = TimeDelay.lag_weights(delay, dt, max_delay) if window is None else TimeDelay.window_weights(delay, dt, window)
         if L.shape[0] != len(w):
             raise InvalidValue(f"lag matrix has {L.shape[0]} rows, the delay range needs {len(w)}")
         out = 0

@@ -129,28 +129,40 @@ def smooth_clamp_function(n: int, eps: float, name: str = "smooth_play", chunk: 
     return ca.Function(name, [LO, HI, Y0], [Y], ["lo", "hi", "y0"], ["y"])
 
 
-def memory_rows(u: np.ndarray, decimate: int, after: int = 0) -> np.ndarray:
-    """Rows of a decimated copy of a series that keeps rate-independent memory exact.
-
-    Every ``decimate``-th row plus every turning point of the input u (the first sample of
-    each extreme plateau) and the ``after`` rows that follow it. The play and any clamp
-    recursion driven by u depend on the input only through its extremes, so on these rows
-    they equal the full-rate recursion whatever the decimation; ``after`` covers an input
-    delayed by up to ``after`` − 1 samples (its extremes come that much later).
-    """
+def turning_points(u: np.ndarray) -> np.ndarray:
+    """Indices of the turning points of a series: the first sample of each extreme plateau
+    (where the direction of motion reverses), in order."""
     u = np.asarray(u, dtype=float)
-    base = np.arange(0, u.size, max(1, int(decimate)))
     if u.size < 3:
-        return base
+        return np.zeros(0, dtype=int)
     d = np.sign(np.diff(u))
     idx = np.flatnonzero(d)
     if idx.size < 2:
-        return base
+        return np.zeros(0, dtype=int)
     s = d[idx]
     ends = idx[1:][s[1:] != s[:-1]]  # the step into the new direction leaves a turning plateau's last sample
     # first sample of each plateau: walk back over equal values (vectorised by run starts)
     run_start = np.concatenate([[0], np.flatnonzero(np.diff(u) != 0) + 1])
-    starts = run_start[np.searchsorted(run_start, ends, side="right") - 1]
-    extra = (starts[:, None] + np.arange(int(after) + 1)[None, :]).ravel()
+    return run_start[np.searchsorted(run_start, ends, side="right") - 1]
+
+
+def memory_rows(u: np.ndarray, decimate: int, after: int = 0, first: int = 0,
+                turning: np.ndarray | None = None) -> np.ndarray:
+    """Rows of a decimated copy of a series that keeps rate-independent memory exact.
+
+    Every ``decimate``-th row plus, for every turning point p of the input u
+    (:func:`turning_points`), the rows p + first … p + first + after. The play and any clamp
+    recursion driven by u depend on the input only through its extremes, so on these rows
+    they equal the full-rate recursion whatever the decimation; ``after`` covers an input
+    delayed by up to ``after`` − 1 samples (its extremes come that much later), and
+    ``first`` > 0 one delayed by ``first`` … ``first + after − 1`` samples only.
+    ``turning``: u's :func:`turning_points` when already known.
+    """
+    u = np.asarray(u, dtype=float)
+    base = np.arange(0, u.size, max(1, int(decimate)))
+    starts = turning_points(u) if turning is None else np.asarray(turning, dtype=int)
+    if starts.size == 0:
+        return base
+    extra = (starts[:, None] + int(first) + np.arange(int(after) + 1)[None, :]).ravel()
     extra = extra[extra < u.size]
     return np.union1d(base, extra)
