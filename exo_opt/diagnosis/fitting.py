@@ -351,6 +351,7 @@ class Fitter:
         self._score_cache: dict[tuple, np.ndarray] = {}       # nuisance Jacobians of the score test
         self._scores: dict[tuple, tuple] = {}                 # full-rate score contributions of fits
         self._fits: dict[tuple, Fit] = {}                     # fits by their arguments
+        self._solves: dict[tuple, tuple] = {}                 # solves by (set, start, training rows)
         self._windowed: dict[tuple, tuple] = {}               # effect set -> (effects, fitted in windows?)
         self.n_solves, self.solve_time, self.setup_time = 0, 0.0, 0.0
         self.n_setups = 0                                      # engine problems this fitter set up
@@ -368,7 +369,7 @@ class Fitter:
         channels: engine problems, score Jacobians, score contributions and fits."""
         other = Fitter.__new__(Fitter)
         other.__dict__.update(self.__dict__)
-        other._problems, other._score_cache, other._scores, other._fits = {}, {}, {}, {}
+        other._problems, other._score_cache, other._scores, other._fits, other._solves = {}, {}, {}, {}, {}
         return other
 
     def with_recording(self, rec: Recording) -> "Fitter":
@@ -563,7 +564,14 @@ class Fitter:
             for k, v in st.items():
                 if k in p.names:
                     th0[p.names.index(k)] = v
-            sols.append(self._solve_in_windows(names, th0, train))
+            # one solve per (set, start, training rows): a later fit that shares a start with
+            # an earlier one (a backward pass's cold start is the search's first) reuses it
+            skey = (tuple(names), th0.tobytes(), None if train is None else np.packbits(np.asarray(train, dtype=bool)).tobytes())
+            if skey not in self._solves:
+                if len(self._solves) > 128:
+                    self._solves.clear()
+                self._solves[skey] = self._solve_in_windows(names, th0, train)
+            sols.append(self._solves[skey])
         f = None
         if len({w for _, w in sols}) == 1:  # one copy: the lower MAP cost on it wins
             sol = min(sols, key=lambda x: x[0].cost)[0]
