@@ -55,6 +55,33 @@ def test_bounded_gauss_newton_reaches_the_bounded_optimum_of_scipy():
     assert np.any(free.x < lo - 1e-3) or np.any(free.x > hi + 1e-3)
 
 
+def test_settle_stops_after_a_step_the_model_predicted_without_differencing_there():
+    # ``settle``: an objective whose Jacobian is expensive (the polish's finite differences)
+    # stops at a point reached by a full Gauss-Newton step whose decrease was small and
+    # predicted to 10 %, without evaluating the terms there; it lands on the same optimum
+    from exo_opt.calibration.gauss_newton import bounded_gauss_newton
+
+    terms, resid, jac, lo, hi = _box_problem()
+    calls = {"terms": 0}
+
+    def counted(x):
+        calls["terms"] += 1
+        return terms(x)
+
+    x0 = np.zeros(5)
+    out = {}
+    for settle in (0.0, 1e-3):
+        calls["terms"] = 0
+        x, cost, it, ok, reason, _ = bounded_gauss_newton(counted, lambda v: terms(v)[0], x0, lo, hi, xtol=1e-12,
+                                                          ftol=1e-14, gtol=1e-12, max_iter=200, settle=settle)
+        out[settle] = (x, cost, reason, calls["terms"], ok)
+    (x_a, c_a, r_a, n_a, ok_a), (x_b, c_b, r_b, n_b, ok_b) = out[0.0], out[1e-3]
+    assert ok_a and ok_b and r_b == "settled" and r_a != "settled"
+    assert n_b < n_a                                 # at least the terms at the last point saved
+    assert c_a <= c_b <= c_a + 1e-3                  # within the settle threshold of the optimum
+    assert np.max(np.abs(x_b - x_a)) < 1e-2 and np.all(x_b >= lo) and np.all(x_b <= hi)
+
+
 def _sea_problem(method):
     from exo_opt import effects as fx
     from exo_opt.actuators.simulation import Simulator

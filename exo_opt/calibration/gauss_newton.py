@@ -139,7 +139,7 @@ class LMResult:
 
 def bounded_gauss_newton(terms, cost_at, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                          xtol: float = 1e-10, ftol: float = 1e-10, gtol: float = 1e-10,
-                         max_iter: int = 100) -> tuple[np.ndarray, float, int, bool, str, int]:
+                         max_iter: int = 100, settle: float = 0.0) -> tuple[np.ndarray, float, int, bool, str, int]:
     """Levenberg–Marquardt on ½‖r(x)‖² with box bounds lo ≤ x ≤ hi (scaled unknowns x).
 
     ``terms(x)`` → (½‖r‖², g = Jᵀr, A = JᵀJ); ``cost_at(x)`` → ½‖r‖² alone, or None: the
@@ -156,8 +156,13 @@ def bounded_gauss_newton(terms, cost_at, x0: np.ndarray, lo: np.ndarray, hi: np.
     cost along δ, nearly a parabola, is sampled at δ and at the parabola's minimizer. It stops
     when the projected gradient g_F is below ``gtol``·max(1, cost), the model predicts a
     relative decrease below ``ftol``, the step is below ``xtol`` (relative) or the cost
-    decrease below ``ftol`` (relative). Returns (x, cost, iterations, converged, reason,
-    cost-only evaluations)."""
+    decrease below ``ftol`` (relative). ``settle`` > 0 (absolute cost units): it also stops,
+    without evaluating ``terms`` there, after a Gauss–Newton step (λ ≤ 10⁻³) that lowered
+    the cost by at most ``settle`` and whose full step's decrease was within 10 % of the
+    model's prediction — the model is that accurate, so the next step would gain a small
+    fraction of ``settle``
+    (for an objective whose terms cost many cost evaluations, e.g. finite differences).
+    Returns (x, cost, iterations, converged, reason, cost-only evaluations)."""
     x = np.clip(np.asarray(x0, float), lo, hi)
     cost, g, A = terms(x)
     lam, it, n_res, reason, converged = 1e-6, 1, 0, "iteration limit", False
@@ -204,6 +209,11 @@ def bounded_gauss_newton(terms, cost_at, x0: np.ndarray, lo: np.ndarray, hi: np.
                     a_best, c_best = a_star, cs
         if c_best < cost:
             xn = np.clip(x + a_best * step, lo, hi)
+            drop = cost - c_best
+            if settle > 0 and lam <= 1e-3 and drop <= settle and abs(cost - c1 - pred) <= 0.1 * pred:
+                x, cost, it = xn, float(c_best), it + 1
+                reason, converged = "settled", True
+                break
             cn, gn, An = trial if (trial is not None and a_best == 1.0) else terms(xn)
             it += 1
             if _TRACE:

@@ -129,6 +129,12 @@ def _prior(plant: Plant, names: list[str]):
     return defaults, finite, std, np.where(finite, 1.0 / std, 0.0), np.array([d.nominal for d in defaults])
 
 
+POLISH_SETTLE = 0.5
+"""The polish stops after a full Gauss–Newton step that lowered ½χ² by at most this much,
+within 10 % of its prediction (the next step would gain a few hundredths of χ², far below
+any margin the comparisons use), instead of differencing the simulation there once more."""
+
+
 def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
     """Refine a fit on the full-rate exact simulation (the fitting copy's optimum is a few
     of its own standard errors from the full-rate one, and full-rate χ² differences between
@@ -138,8 +144,9 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
     unknowns scaled by the priors (or the magnitude), with the Jacobian by forward differences
     of the exact simulation (step 10⁻⁴ of the scaled unknown, backwards at an upper bound:
     the exact model's memory and interpolation are piecewise linear, so differences see what
-    the data see). The better of the two by full-rate χ² is returned, with its standard errors
-    and 95 % intervals evaluated at the polished θ."""
+    the data see); trial points cost one simulation, and it settles after a step the model
+    predicted to 10 % (:data:`POLISH_SETTLE`). The better of the two by full-rate χ² is
+    returned, with its standard errors and 95 % intervals evaluated at the polished θ."""
     from exo_opt.calibration.gauss_newton import bounded_gauss_newton
     from exo_opt.diagnosis.fitting import with_values
 
@@ -156,7 +163,7 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
 
     def resid(z):
         x = z * scale
-        sim = plant.simulate(rec, with_values(fit.names, keys, x), nominal=x[:n_nom])
+        sim = fitter.simulate(with_values(fit.names, keys, x), x[:n_nom])
         r = [(rec[c] - sim[c]) / fitter.sigma[c] for c in chans]
         return np.concatenate(r + [(x - prior0) * w_prior])
 
@@ -173,8 +180,12 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
             J[:, j] = (resid(z + e) - r) / h
         return 0.5 * float(r @ r), J.T @ r, J.T @ J
 
-    z, *_ = bounded_gauss_newton(terms, None, x0 / scale, zlo, zhi, xtol=1e-8, ftol=1e-8, gtol=1e-8,
-                                 max_iter=max_iter)
+    def cost(z):  # trial points: one simulation (terms reuses it if the point is accepted)
+        r = resid(z)
+        return 0.5 * float(r @ r)
+
+    z, *_ = bounded_gauss_newton(terms, cost, x0 / scale, zlo, zhi, xtol=1e-8, ftol=1e-8, gtol=1e-8,
+                                 max_iter=max_iter, settle=POLISH_SETTLE)
     new = fitter.evaluate(fit.names, dict(zip(keys, np.clip(z * scale, lo, hi))))
     if new.chi2 >= fit.chi2:
         return fit
@@ -221,7 +232,7 @@ def _activity(plant: Plant, fitter: Fitter, fit: Fit, sigma: dict, ratio: float)
     out = {}
     for e in fit.names:
         effs = [x for x in fit.effects() if x.name != e]
-        sim = plant.simulate(fitter.rec, effs, nominal=fit.nominal_vector(plant))
+        sim = fitter.simulate(effs, fit.nominal_vector(plant))
         out[e] = separation_chi2(pred, sim, sigma, plant.channels, ratio)
     return out
 

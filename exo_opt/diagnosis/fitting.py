@@ -352,6 +352,7 @@ class Fitter:
         self._scores: dict[tuple, tuple] = {}                 # full-rate score contributions of fits
         self._fits: dict[tuple, Fit] = {}                     # fits by their arguments
         self._solves: dict[tuple, tuple] = {}                 # solves by (set, start, training rows)
+        self._sims: dict[tuple, dict] = {}                    # exact simulations by effect values
         self._windowed: dict[tuple, tuple] = {}               # effect set -> (effects, fitted in windows?)
         self.n_solves, self.solve_time, self.setup_time = 0, 0.0, 0.0
         self.n_setups = 0                                      # engine problems this fitter set up
@@ -384,7 +385,7 @@ class Fitter:
                                 "a fitter moves only to a recording of the same experiment")
         other = self._derived()
         other.rec = rec
-        other._copies, other._copy_of = {}, {}
+        other._copies, other._copy_of, other._sims = {}, {}, {}
         other.n_solves, other.solve_time, other.setup_time = 0, 0.0, 0.0
         other.n_setups = 0
         return other
@@ -759,6 +760,19 @@ class Fitter:
             se = np.where(np.any(np.abs(Vh[:, free_dir]) > 1e-6, axis=1), np.inf, se)
         return {k: float(v) for k, v in zip(names, se)}
 
+    def simulate(self, effects: list[fx.Effect], nominal: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The plant's exact full-rate simulation of the recording with these effects (and
+        nominal parameters), memoized by their values: the evidence steps ask for the same
+        model more than once (a fit's evaluation, its polish's start, a held-out fold's χ²).
+        The arrays are shared: read them, do not write them."""
+        key = (tuple((e.name, tuple(sorted(e.values.items()))) for e in effects),
+               None if nominal is None else np.asarray(nominal, dtype=float).tobytes())
+        if key not in self._sims:
+            if len(self._sims) >= 24:
+                self._sims.pop(next(iter(self._sims)))
+            self._sims[key] = self.plant.simulate(self.rec, effects, nominal=nominal)
+        return self._sims[key]
+
     def evaluate(self, names, theta: dict[str, float]) -> Fit:
         """Exact full-rate evaluation of an effect set with parameter values ``theta``."""
         names = canonical(names)
@@ -767,7 +781,7 @@ class Fitter:
         act = list(vals)
         effs = with_values(names, act, np.array([vals[k] for k in act]))
         nom = np.array([vals[d.name] for d in self.plant.nominal_defaults()])
-        sim = self.plant.simulate(self.rec, effs, nominal=nom)
+        sim = self.simulate(effs, nom)
         res = {c: self.rec[c] - sim[c] for c in self.plant.channels}
         chi2 = float(sum(np.sum((res[c] / self.sigma[c]) ** 2) for c in res))
         n_eff = float(sum(self.plant.effective_samples(self.rec, res[c]) for c in res))
@@ -852,7 +866,7 @@ class Fitter:
             for sgn in (1.0, -1.0):
                 tv = theta.copy()
                 tv[k] += sgn * h
-                sim = self.plant.simulate(self.rec, with_values(canonical(set_), names, tv), nominal=nom)
+                sim = self.simulate(with_values(canonical(set_), names, tv), nom)
                 sims.append(np.concatenate([cp.weights * sim[c][cp.rows] for c in chans]))
             J[:, k] = (sims[0] - sims[1]) / (2.0 * h) / sig
         return J

@@ -596,7 +596,7 @@ class Workflow:
         their Jacobian on the fitting copy and scaled to the whole recording)."""
         cls = fx.effect_class(name)
         eff = cls(**{p.name: p.large for p in cls.parameters})
-        sim_on = self.plant.simulate(self.rec, base.effects() + [eff], nominal=base.nominal_vector(self.plant))
+        sim_on = self.fitter.simulate(base.effects() + [eff], base.nominal_vector(self.plant))
         chans = self.plant.channels
         delta = {c: (sim_on[c] - (self.rec[c] - base.residuals[c])) / self.sigma[c] for c in chans}
         per = max(self.plant.residual_spacing, 1.0)  # χ² in independent samples
