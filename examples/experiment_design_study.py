@@ -153,38 +153,71 @@ def finger(runs: int = 100, criterion: str = "d", seed: int = 0, rows=("designed
 
         mc = monte_carlo_noise(task, rows, runs, seed, progress=lambda r, e, v, v0: print(
             name, r, " ".join(f"{x:.6g}" for x in e), " ".join(f"{x:.6g}" for x in v),
-            " ".join(f"{x:.6g}" for x in v0), file=sys.stderr, flush=True))
+            " ".join(f"{x:.6g}" for x in v0), file=sys.stderr, flush=True), second_start=True)
         val = np.degrees(mc["validation_rms"])
         val0 = np.degrees(mc["validation_rms_start"])
-        spread = mc["estimates"].std(axis=0, ddof=1)
-        if rows is None:  # random draws: the mean information of 50 of the rows
-            I = fm.information(pool, np.full(pool.B.shape[0], len(design.rows) / pool.B.shape[0]))
+        if rows is None:  # random draws of 50 rows: the mean over draws of the covariance
+            C = fm.random_selection_covariance(pool, len(design.rows))
         else:
-            I = fm.prior + pool.M[rows].sum(axis=0)
-        pred = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
-        out[name] = _monte_carlo_summary(mc, val, val0, spread, pred)
+            C = fm.covariance(fm.prior + pool.M[rows].sum(axis=0))
+        pred = fm.scale * np.sqrt(np.diag(C))
+        out[name] = _monte_carlo_summary(mc, val, val0, {"truth": pred})
     nominal = pb.residual_rms(pb.theta_nominal, pb.validation_data, pb.validation_channels)
     out["nominal_validation_rms_deg"] = dict(zip([c.column for c in pb.validation_channels],
                                                  np.degrees(nominal).round(3).tolist()))
     return out
 
 
-def _monte_carlo_summary(mc: dict, val: np.ndarray, val0: np.ndarray, spread: np.ndarray, pred: np.ndarray) -> dict:
+def _monte_carlo_summary(mc: dict, val: np.ndarray, val0: np.ndarray, predictions: dict) -> dict:
     """Medians of the validation RMS [deg] after and at the start, the share of fits worse
-    than their start, the success rate, and the estimates' spread against the predicted
-    standard errors [mm] of one Monte Carlo (``monte_carlo_noise``)."""
-    return {"median_validation_rms_deg": dict(zip(mc["channels"], np.median(val, axis=0).round(3).tolist())),
-            "median_validation_rms_at_start_deg": dict(zip(mc["channels"], np.median(val0, axis=0).round(3).tolist())),
-            "worse_than_start_fraction": dict(zip(mc["channels"], (val > val0).mean(axis=0).round(3).tolist())),
-            "success_rate": float(mc["success"].mean()),
-            "spread_mm": dict(zip(mc["names"], (spread * 1e3).round(4).tolist())),
-            "predicted_se_mm": dict(zip(mc["names"], (pred * 1e3).round(4).tolist())),
-            "spread_over_predicted": dict(zip(mc["names"], (spread / pred).round(3).tolist()))}
+    than their start, the success rate, and the estimates' spread against predicted standard
+    errors [mm] of one Monte Carlo (``monte_carlo_noise(..., second_start=True)``).
+
+    The spread is that of the MAP estimate, the thing the prediction describes: each run keeps
+    the lower cost of its ruler start and a second start at the truth, and runs whose best cost
+    is implausible under the noise model (``plausible_fit``: 2·cost above the 1 − 1e-4 quantile
+    of χ²) are counted, not averaged in. ``spread_mm`` is the standard deviation of θ̂ − θ_true
+    over those runs, ``robust_spread_mm`` 1.4826 × their median absolute deviation.
+    ``predictions``: {where: predicted se per free component [m]}; each gets a
+    ``spread_over_predicted[_<where>]`` ratio (the first one without suffix)."""
+    from exo_opt.experiment.study import plausible_fit
+
+    err = mc["estimates"] - mc["truth"]
+    good = plausible_fit(mc["cost"], mc["n_residuals"], err.shape[1])
+    local = mc["cost_ruler_start"] > mc["cost"] * (1 + 1e-3) + 1e-6
+    e = err[good]
+    spread = e.std(axis=0, ddof=1) if len(e) > 1 else np.full(err.shape[1], np.nan)
+    out = {"median_validation_rms_deg": dict(zip(mc["channels"], np.median(val, axis=0).round(3).tolist())),
+           "median_validation_rms_at_start_deg": dict(zip(mc["channels"], np.median(val0, axis=0).round(3).tolist())),
+           "worse_than_start_fraction": dict(zip(mc["channels"], (val > val0).mean(axis=0).round(3).tolist())),
+           "success_rate": float(mc["success"].mean()),
+           "runs": int(len(err)),
+           "ruler_start_in_a_local_minimum": int(local.sum()),
+           "implausible_fits_left_out": int((~good).sum()),
+           "spread_mm": dict(zip(mc["names"], (spread * 1e3).round(4).tolist())),
+           "robust_spread_mm": dict(zip(mc["names"], (_spread(e) * 1e3).round(4).tolist())),
+           "spread_all_runs_mm": dict(zip(mc["names"], (err.std(axis=0, ddof=1) * 1e3).round(4).tolist()))}
+    for i, (where, pred) in enumerate(predictions.items()):
+        suffix = "" if i == 0 else f"_{where}"
+        out[f"predicted_se{suffix}_mm"] = dict(zip(mc["names"], (pred * 1e3).round(4).tolist()))
+        out[f"spread_over_predicted{suffix}"] = dict(zip(mc["names"], (spread / pred).round(3).tolist()))
+    return out
 
 
 def _spread(x: np.ndarray) -> np.ndarray:
     """1.4826 × median absolute deviation per column (a standard deviation robust to outliers)."""
     return 1.4826 * np.median(np.abs(x - np.median(x, axis=0)), axis=0)
+
+
+def _a_posteriori(pb, model, mc: dict) -> np.ndarray:
+    """RMS over the plausible runs of the standard error linearized at each run's own θ̂ with
+    its own rows (``posterior_standard_errors``) [m]."""
+    from exo_opt.experiment.study import plausible_fit, posterior_standard_errors
+
+    good = plausible_fit(mc["cost"], mc["n_residuals"], mc["estimates"].shape[1])
+    U = pb.input_matrix(pb.data)
+    se = posterior_standard_errors(pb, model, mc["estimates"][good], [U[:, r] for r, g in zip(mc["rows"], good) if g])
+    return np.sqrt(np.mean(se ** 2, axis=0))
 
 
 def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", seed: int = 0,
@@ -222,30 +255,21 @@ def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", 
 
             points.append(("design_point", linearization_point(pb, Path(at))))
         for where, th in points:
-            # expected information of n random rows of the recording, linearized at the true
-            # geometry (what the Monte Carlo spread should match) and at the nominal one (design time)
+            # n random rows of the recording (mean over the draws of the posterior covariance),
+            # linearized at the true geometry (the random experiment the Monte Carlo repeats), at
+            # the nominal one (all a design can know) and, with --at, at the design point
             fm = FisherModel(pb, task.model, theta=th)
             pool = fm.pool(pb.input_matrix(pb.data))
-            I = fm.information(pool, np.full(pool.B.shape[0], n / pool.B.shape[0]) * pool.ok)
-            preds[where] = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
-        pred = preds["truth"]
+            preds[where] = fm.scale * np.sqrt(np.diag(fm.random_selection_covariance(pool, n)))
         mc = monte_carlo_noise(tk, None, runs, seed, progress=lambda r, e, v, v0: print(
-            name, r, " ".join(f"{x:.6g}" for x in np.degrees(v)), file=sys.stderr, flush=True))
+            name, r, " ".join(f"{x:.6g}" for x in np.degrees(v)), file=sys.stderr, flush=True), second_start=True)
+        preds["a_posteriori"] = _a_posteriori(pb, task.model, mc)
         val = np.degrees(mc["validation_rms"])
         val0 = np.degrees(mc["validation_rms_start"])
-        spread = _spread(mc["estimates"])
         med = np.median(val, axis=0)
         out[name] = {"recorded_rows": int(pb.data.n),
                      "worse_than_nominal_in_median": dict(zip(mc["channels"], (med > np.degrees(nominal)).tolist())),
-                     **_monte_carlo_summary(mc, val, val0, spread, pred),
-                     "predicted_se_at_nominal_mm": dict(zip(mc["names"], (preds["nominal"] * 1e3).round(4).tolist())),
-                     "spread_over_predicted_at_nominal": dict(zip(mc["names"],
-                                                                  (spread / preds["nominal"]).round(3).tolist()))}
-        if at:
-            out[name]["predicted_se_at_design_point_mm"] = dict(zip(mc["names"],
-                                                                    (preds["design_point"] * 1e3).round(4).tolist()))
-            out[name]["spread_over_predicted_at_design_point"] = dict(zip(
-                mc["names"], (spread / preds["design_point"]).round(3).tolist()))
+                     **_monte_carlo_summary(mc, val, val0, preds)}
     return out
 
 

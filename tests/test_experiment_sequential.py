@@ -60,10 +60,11 @@ def test_at_the_nominal_values_changes_nothing_and_elsewhere_moves_the_predictio
         lo, hi = t["parameters"]["default"][n]["interval_95"]
         assert (lo + hi) / 2 == pytest.approx(v, abs=1e-12)
     # the MCP location is better determined at the testbed geometry (predicted x_A half-width of
-    # the default recording: 1.88 mm at the nominal, about 0.7–0.9 mm at the truth)
+    # the default recording, 50 random rows, mean over the draws of the covariance: 2.03 mm at
+    # the nominal, about 0.8–0.9 mm at the truth)
     hw_nom = runs["local"]["parameters"]["default"]["x_A"]["half_width_95"]
     hw_true = t["parameters"]["default"]["x_A"]["half_width_95"]
-    assert hw_nom == pytest.approx(1.88e-3, rel=0.01)
+    assert hw_nom == pytest.approx(2.03e-3, rel=0.01)
     assert 0.4e-3 < hw_true < 1.2e-3
 
 

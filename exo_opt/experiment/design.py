@@ -372,6 +372,20 @@ def default_weights(problem, n_rows: int) -> np.ndarray:
     return w
 
 
+def default_covariance(problem, fisher, pool) -> np.ndarray:
+    """Predicted covariance of the scaled variables for the problem's own selection from its
+    recording (``pool``): a ``random`` (or ``designed``, here as random) selection of count rows
+    gives E_S[(P + Σ_{k∈S} B_kᵀB_k)⁻¹] over the draws S
+    (:meth:`~.fisher.FisherModel.random_selection_covariance`); ``all`` / ``uniform`` fit fixed
+    rows, I⁻¹ of those [1]."""
+    sel = problem.selection
+    N = pool.B.shape[0]
+    if sel.mode in ("all", "uniform"):
+        return fisher.covariance(fisher.information(pool, default_weights(problem, N) * pool.ok))
+    base = np.arange(0, N, sel.decimate)
+    return fisher.random_selection_covariance(pool, min(sel.count, len(base)), base)
+
+
 def _path_information(task, fisher, U: np.ndarray, n: int, what: str):
     """(pool, I) of a designed continuous recording U (n_u × N): every sample must be inside
     the model's valid region (else a one-line ProblemError naming how many are not), and I is
@@ -489,6 +503,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                                       zip(p.free_names, np.sqrt(np.maximum(np.diag(fisher.covariance(I_g)), 0)) * p.scale)}}
         rows = sel.rows
         I_des = fisher.prior + pool_def.M[rows].sum(axis=0)
+        cov_des = fisher.covariance(I_des)
         tcol = problem.time_column if problem.time_column in problem.data.columns else None
         t_out = problem.data.columns[tcol][rows] if tcol else rows.astype(float)
         U_out = U_def[:, rows]
@@ -506,6 +521,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                                      else None), basis=V_e)
         t_design = time.perf_counter() - t0
         pool, I_des = _path_information(task, fisher, sw.U, n, "sweep")
+        cov_des = fisher.random_selection_covariance(pool, n)
         t_out, U_out = sw.t, sw.U
         H = sw.path.a.shape[1]
         solver = {"method": f"IPOPT, multi-sine sweep on {H} harmonics of 1/T, loops closed at every pose "
@@ -536,6 +552,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                                  thetas=draws, basis=V_e)
         t_design = time.perf_counter() - t0
         pool, I_des = _path_information(task, fisher, traj.U, n, "path")
+        cov_des = fisher.random_selection_covariance(pool, n)
         t_out, U_out = traj.t, traj.U
         solver = {"method": f"IPOPT, Fourier path, {s.harmonics} harmonics", "time_s": t_design,
                   "iterations": traj.iterations, "status": traj.status, "success": traj.success,
@@ -544,21 +561,24 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     robust = {}
     if s.robust:
         w_def = default_weights(problem, problem.data.n)
-        I_def_r, I_des_r = [], []
+        I_def_r, I_des_r, C_def_r, C_des_r = [], [], [], []
         for fj in fishers:
             pj = fj.pool(U_def)
             I_def_r.append(fj.information(pj, w_def * pj.ok))
+            C_def_r.append(default_covariance(problem, fj, pj))
             if s.design == "samples":
                 I_des_r.append(fj.prior + pj.M[rows].sum(axis=0))
+                C_des_r.append(fj.covariance(I_des_r[-1]))
             else:
                 pt = fj.pool(U_out)
                 I_des_r.append(fj.information(pt, np.full(len(t_out), min(n, len(t_out)) / len(t_out)) * pt.ok))
+                C_des_r.append(fj.random_selection_covariance(pt, n))
 
         def mean_cost(Is):
             return float(np.mean([crit_cost(I, Tj, 1) for I, Tj in zip(Is, Ts)]))
 
-        def hw_rms(Is):
-            se = np.array([p.scale * np.sqrt(np.maximum(np.diag(fisher.covariance(I)), 0.0)) for I in Is])
+        def hw_rms(Cs):
+            se = np.array([p.scale * np.sqrt(np.maximum(np.diag(C), 0.0)) for C in Cs])
             return {nm: float(Z95 * v) for nm, v in zip(p.free_names, np.sqrt(np.mean(se ** 2, axis=0)))}
 
         robust = {"draws": int(s.robust), "seed": int(s.robust_seed),
@@ -566,10 +586,11 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                           "(pseudo-Bayesian design); half-widths: RMS over the draws of the predicted 95 % "
                           "half-width, each at its own theta",
                   "criterion": {"default": mean_cost(I_def_r), "designed": mean_cost(I_des_r)},
-                  "half_width_95_rms": {"default": hw_rms(I_def_r), "designed": hw_rms(I_des_r)}}
+                  "half_width_95_rms": {"default": hw_rms(C_def_r), "designed": hw_rms(C_des_r)}}
         solver["robust_draws"] = int(s.robust)
-    se = lambda I: p.scale * np.sqrt(np.maximum(np.diag(fisher.covariance(I)), 0.0))  # noqa: E731
-    tgt = lambda I: {k: Z95 * v for k, v in fisher.target_stds(fisher.covariance(I), U_val, targets).items()}  # noqa: E731
+    cov_def = default_covariance(problem, fisher, pool_def)
+    se = lambda C: p.scale * np.sqrt(np.maximum(np.diag(C), 0.0))  # noqa: E731
+    tgt = lambda C: {k: Z95 * v for k, v in fisher.target_stds(C, U_val, targets).items()}  # noqa: E731
     units = {d.name: (d.unit or "m") for d in problem.model.parameter_defaults()}
     tunits = {c.column: ("rad" if c.output in problem.model.angle_outputs or c.output in
                          getattr(task.model, "angle_outputs", []) else "m") for c in targets}
@@ -584,8 +605,8 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                     "what": "parameter combinations no data of the default excitation inform (eigenvalue of its "
                             "data information below 1e-9 x the largest); they keep the prior whatever the design"}
     design = ExperimentDesign(task.name, s.design, s.criterion, n, columns, np.asarray(t_out, float), U_out,
-                            list(p.free_names), fisher.theta[p.free], se(I_def), se(I_des), cost_def,
-                            cost_des, tgt(I_def) if targets else {}, tgt(I_des) if targets else {}, tunits,
+                            list(p.free_names), fisher.theta[p.free], se(cov_def), se(cov_des), cost_def,
+                            cost_des, tgt(cov_def) if targets else {}, tgt(cov_des) if targets else {}, tunits,
                             solver, baseline, rows, s.limits if s.design in ("trajectory", "sweep") else None,
                             {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust,
                             sweep_block, subspace)

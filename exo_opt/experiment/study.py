@@ -11,7 +11,8 @@
   return validation RMS per channel [channel unit] and the 95 % half-widths [SI].
 * :func:`monte_carlo_noise` — repeated recordings (fresh sensor noise and prior draw each
   run) calibrated on fixed rows: the spread of the estimates, to hold against the predicted
-  standard errors.
+  standard errors; :func:`plausible_fit` tells the fits that reached a MAP with plausible
+  residuals from those stuck in a local minimum.
 """
 
 from __future__ import annotations
@@ -103,7 +104,7 @@ def record_and_calibrate(task, theta: np.ndarray, path: PathInput, noise: dict[s
 
 
 def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
-                      validation_decimate: int = 10, progress=None) -> dict:
+                      validation_decimate: int = 10, progress=None, second_start: bool = False) -> dict:
     """Synthetic problem files: ``runs`` recordings of the problem's sweep (its ``sweep_file``
     when given) on its truth, each
     with fresh sensor noise (the noise-free closure is computed once; the noise of
@@ -111,9 +112,14 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
     start as prior mean (Yun's protocol) on ``rows`` (None: the problem's own selection, drawn
     per run). The validation sweep is decimated by ``validation_decimate``; ``progress(r,
     estimate, validation RMS, start RMS)`` is called after each run. One problem is set
-    up once; each run replaces its recordings (data enter the NLP as parameters). Returns
-    estimates (runs, n) [SI], validation RMS per run and channel [channel unit], the RMS at
-    each run's start, success flags."""
+    up once; each run replaces its recordings (data enter the NLP as parameters).
+    ``second_start``: each run is solved a second time from the truth (same data, rows and
+    prior mean) and keeps the lower MAP cost — a study of the MAP estimate's spread needs the
+    MAP, and a start at the ruler guess can end in a local minimum that the solver reports as
+    converged (``cost_ruler_start`` > ``cost``). Returns estimates (runs, n) [SI], validation RMS
+    per run and channel [channel unit], the RMS at each run's start, success flags, the final
+    MAP cost (½ of the weighted squared residuals, data and prior) and that of the ruler start,
+    the number of weighted fit residuals per run, the fit rows and prior means [SI] per run."""
     from exo_opt.signals.recording import Recording
 
     syn, vsyn = task.synthetic, task.validation_synthetic
@@ -136,7 +142,7 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
         return Recording({k: v + noise.get(k, 0.0) * rng.standard_normal(v.shape) if noise.get(k, 0.0) > 0 else v
                           for k, v in rec.columns.items()}, "<synthetic>")
 
-    est, val, val0, ok = [], [], [], []
+    est, val, val0, ok, cost, cost0, used, means = [], [], [], [], [], [], [], []
     for r in range(runs):
         pb.data, pb.validation_data = noisy(clean), noisy(clean_v)
         pb.__dict__.pop("_prep", None)
@@ -144,6 +150,14 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
         start = p.clip(truth + sd * rng.standard_normal(p.n_free))
         fit_rows = pb.selection.select(pb.data.n, rng) if rows is None else rows
         sol = pb.solve(start, fit_rows, prior_mean=start, identifiability=False)
+        cost0.append(float(sol.cost))
+        if second_start:
+            alt = pb.solve(truth, fit_rows, prior_mean=start, identifiability=False)
+            if alt.cost < sol.cost:
+                sol = alt
+        cost.append(float(sol.cost))
+        used.append(np.asarray(fit_rows))
+        means.append(start)
         est.append(sol.theta[p.free])
         ok.append(sol.success)
         val.append(pb.residual_rms(sol.theta, pb.validation_data, pb.validation_channels))
@@ -152,4 +166,33 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
             progress(r, est[-1], val[-1], val0[-1])
     return {"names": p.free_names, "estimates": np.array(est), "validation_rms": np.array(val),
             "validation_rms_start": np.array(val0), "success": np.array(ok),
-            "channels": [c.column for c in pb.validation_channels], "truth": truth}
+            "channels": [c.column for c in pb.validation_channels], "truth": truth,
+            "cost": np.array(cost), "cost_ruler_start": np.array(cost0), "rows": used,
+            "prior_mean": np.array(means), "n_residuals": np.array([len(u) * len(pb.fit_channels) for u in used])}
+
+
+def plausible_fit(cost: np.ndarray, n_residuals: np.ndarray, n_free: int, alpha: float = 1e-4) -> np.ndarray:
+    """Fits whose MAP cost is plausible under the noise model: 2·cost ≤ the 1 − α quantile of
+    χ²(m + n_free), m weighted fit residuals and n_free prior residuals (a converged MAP has
+    2·cost ≈ m). Needs no truth: a user would reject the others on their own residuals."""
+    from scipy.stats import chi2
+
+    return 2.0 * np.asarray(cost) <= chi2.ppf(1.0 - alpha, np.asarray(n_residuals) + n_free)
+
+
+def posterior_standard_errors(problem, full_model, thetas: np.ndarray, inputs: list[np.ndarray]) -> np.ndarray:
+    """Per run r, the predicted standard errors [SI] of the free components linearized at that
+    run's own θ_r (free components, (runs, n) [SI]) with its own fit inputs U_r (n_u × n_r):
+    s·√diag((P + Σ_k B_kᵀB_k)⁻¹) — the a-posteriori prediction (the calibration's own
+    Gauss–Newton interval of that run), to hold against the spread of θ̂ − θ_true."""
+    from exo_opt.experiment.fisher import FisherModel
+
+    p = problem.params
+    out = []
+    for th_free, U in zip(np.asarray(thetas, float), inputs):
+        th = np.array(problem.theta_nominal, float)
+        th[p.free] = th_free
+        fm = FisherModel(problem, full_model, theta=th)
+        pool = fm.pool(np.asarray(U, float))
+        out.append(fm.scale * np.sqrt(np.maximum(np.diag(fm.covariance(fm.information(pool))), 0.0)))
+    return np.array(out)

@@ -1,0 +1,80 @@
+"""Predicted intervals of a design against the spread the calibration engine delivers.
+
+The prediction (``FisherModel.random_selection_covariance``: the mean over random draws of
+the fit rows of the posterior covariance, linearized through the loop closures) is held
+against a Monte Carlo of a different code path: the calibration engine's simulator records
+the designed sweep of ``finger_calibration_designed.toml`` at the testbed finger's true
+geometry, and the engine's MAP solver fits fresh noise and a fresh ruler guess (prior mean)
+each run.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from conftest import PROBLEMS
+
+INFORMED = ("x_A", "y_A", "l_CD", "l_AH")   # the components the redundant sensor determines
+
+
+@pytest.fixture(scope="module")
+def designed():
+    from exo_opt.problems import load_problem
+
+    task = load_problem(PROBLEMS / "finger_calibration_designed.toml")
+    return task, task.problem(None, 0)
+
+
+def test_random_selection_covariance_is_the_mean_over_every_subset(designed):
+    """On a pool of 8 rows, 3 drawn: the estimate over many draws equals the exact mean of
+    (P + Σ_S M)⁻¹ over all 56 subsets (±2 %), lies above the inverse of the expected information
+    (Jensen), and with every row drawn it is that inverse exactly."""
+    from exo_opt.experiment.fisher import FisherModel
+
+    task, pb = designed
+    fm = FisherModel(pb, task.model, theta=pb.theta_truth)
+    pool = fm.pool(pb.input_matrix(pb.data)[:, ::250])
+    assert pool.ok.all() and pool.B.shape[0] == 8
+    M = pool.M
+    exact = np.mean([np.linalg.inv(fm.prior + M[list(S)].sum(axis=0)) for S in itertools.combinations(range(8), 3)],
+                    axis=0)
+    est = fm.random_selection_covariance(pool, 3, draws=4000, seed=1)
+    d = np.sqrt(np.diag(exact))
+    assert np.allclose(np.sqrt(np.diag(est)), d, rtol=0.02)
+    assert not np.allclose(np.sqrt(np.diag(est)), 1.1 * d, rtol=0.02)
+    naive = fm.covariance(fm.information(pool, np.full(8, 3 / 8)))
+    assert np.linalg.eigvalsh(exact - naive).min() > -1e-12
+    assert np.max(np.diag(exact) / np.diag(naive)) > 1.05          # the draws matter here
+    assert np.allclose(fm.random_selection_covariance(pool, 8), fm.covariance(fm.prior + M.sum(axis=0)))
+
+
+def test_predicted_se_matches_the_engines_monte_carlo_spread(designed):
+    """150 recordings of the designed sweep at the true geometry (seed 0): the standard
+    deviation of θ̂ − θ_true over the MAP fits with plausible residuals is within 30 % of the
+    predicted se linearized at the truth for every component the data determine (seed's
+    values 0.97–1.15), and the same spread against the prediction linearized at the nominal
+    geometry misses (x_A 0.53, l_CD 2.31): the test can tell the two apart."""
+    from exo_opt.experiment.fisher import FisherModel
+    from exo_opt.experiment.study import monte_carlo_noise, plausible_fit
+
+    task, pb = designed
+    mc = monte_carlo_noise(task, None, 150, seed=0, validation_decimate=100, second_start=True)
+    good = plausible_fit(mc["cost"], mc["n_residuals"], len(mc["names"]))
+    assert good.mean() > 0.95
+    err = (mc["estimates"] - mc["truth"])[good]
+    spread = err.std(axis=0, ddof=1)
+    n = pb.selection.n_selected(pb.data.n)
+    ratio = {}
+    for where, th in (("truth", pb.theta_truth), ("nominal", pb.theta_nominal)):
+        fm = FisherModel(pb, task.model, theta=th)
+        se = fm.scale * np.sqrt(np.diag(fm.random_selection_covariance(fm.pool(pb.input_matrix(pb.data)), n)))
+        ratio[where] = dict(zip(mc["names"], spread / se))
+    for name in INFORMED:
+        assert 0.77 < ratio["truth"][name] < 1.3, (name, ratio["truth"][name])
+    assert ratio["nominal"]["x_A"] < 0.77 and ratio["nominal"]["l_CD"] > 1.3
+    # the ruler start alone ends in a local minimum in a tenth of the runs or so: the second
+    # start is what makes the spread that of the MAP estimate
+    assert 0.02 < np.mean(mc["cost_ruler_start"] > 1.001 * mc["cost"]) < 0.3
