@@ -78,3 +78,35 @@ def test_predicted_se_matches_the_engines_monte_carlo_spread(designed):
     # the ruler start alone ends in a local minimum in a tenth of the runs or so: the second
     # start is what makes the spread that of the MAP estimate
     assert 0.02 < np.mean(mc["cost_ruler_start"] > 1.001 * mc["cost"]) < 0.3
+
+
+def test_prediction_over_prior_draws_shows_how_much_the_intervals_depend_on_the_geometry(tmp_path, capsys):
+    """--prediction-draws R: the designed and default half-widths at R prior draws (10/50/90 %,
+    RMS). On the finger the MCP-side intervals change several-fold over the prior's geometries
+    (x_A p90/p10 > 3) while the prior-limited l_FG stays near its prior (p90/p10 < 1.5);
+    without the option there is no such block; a negative count is a one-line error."""
+    import json
+
+    from exo_opt.cli import main
+
+    out = tmp_path / "pd"
+    assert main(["design-experiment", str(PROBLEMS / "finger_calibration.toml"), "--out", str(out),
+                 "--design", "samples", "--prediction-draws", "8"]) == 0
+    ex = json.loads((out / "experiment.json").read_text())
+    blk = ex["prediction_over_prior"]
+    assert blk["draws"] == 8 and ex["units"]["prediction_over_prior.half_width_95.x_A"] == "m"
+    for k in ("default", "designed"):
+        for q in blk["half_width_95"][k].values():
+            assert 0 < q["p10"] <= q["p50"] <= q["p90"] and q["rms"] >= q["p10"]
+    d = blk["half_width_95"]["designed"]
+    assert d["x_A"]["p90"] > 3 * d["x_A"]["p10"]
+    assert d["l_FG"]["p90"] < 1.5 * d["l_FG"]["p10"]
+    assert "prior draws of the geometry" in capsys.readouterr().out
+    assert main(["design-experiment", str(PROBLEMS / "finger_calibration.toml"), "--out", str(tmp_path / "plain"),
+                 "--design", "samples"]) == 0
+    assert "prediction_over_prior" not in json.loads((tmp_path / "plain" / "experiment.json").read_text())
+    rc = main(["design-experiment", str(PROBLEMS / "finger_calibration.toml"), "--out", str(tmp_path / "bad"),
+               "--design", "samples", "--prediction-draws", "-2"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--prediction-draws" in err[0]
+    assert not (tmp_path / "bad").exists()

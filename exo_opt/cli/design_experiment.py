@@ -1,4 +1,4 @@
-"""``exo-opt design-experiment PROBLEM.toml --out DIR [--duration S] [--samples N] [--criterion d|a|e|target] [--robust R] [--design trajectory|samples|sweep] [--at RESULT.json]``.
+"""``exo-opt design-experiment PROBLEM.toml --out DIR [--duration S] [--samples N] [--criterion d|a|e|target] [--robust R] [--prediction-draws R] [--design trajectory|samples|sweep] [--at RESULT.json]``.
 
 Plans the recording of a calibration problem file (:mod:`exo_opt.experiment.design`):
 writes ``DIR/trajectory.csv`` (``t`` and the model's input columns, inside the limits),
@@ -8,7 +8,9 @@ default excitation) and figures; prints a summary. Closed chains given ``--durat
 inside the joint ranges, also written as ``DIR/sweep.toml`` (``[data.synthetic] sweep_file``). ``--robust R``: pseudo-Bayesian design,
 the criterion averaged over R draws of the parameters from the problem's prior (fixed seed).
 ``--at RESULT.json``: sequential design, linearized at the parameters of a calibration's result
-instead of the nominal ones. Exit 0, or 2 with one line on user error.
+instead of the nominal ones. ``--prediction-draws R``: the predicted intervals also at R prior
+draws of the parameters (how much they depend on the unknown geometry). Exit 0, or 2 with one
+line on user error.
 """
 
 from __future__ import annotations
@@ -40,8 +42,12 @@ def run(args) -> int:
         raise ProblemError(f"--samples must be >= 1, got {args.samples}")
     if args.robust is not None and args.robust < 0:
         raise ProblemError(f"--robust must be >= 0 (number of prior draws; 0: local design), got {args.robust}")
+    if args.prediction_draws is not None and args.prediction_draws < 0:
+        raise ProblemError(f"--prediction-draws must be >= 0 (number of prior draws; 0: none), "
+                           f"got {args.prediction_draws}")
     settings = ExperimentSettings(criterion=args.criterion, duration=duration, samples=args.samples,
-                                  design=args.design, limits=limits, robust=args.robust)
+                                  design=args.design, limits=limits, robust=args.robust,
+                                  prediction_draws=args.prediction_draws)
     out = Path(args.out)
     if (out / "experiment.json").exists():
         raise ProblemError(f"{out}: already holds an experiment.json; choose a new --out directory")
@@ -67,6 +73,9 @@ def register(sub) -> None:
     p.add_argument("--robust", type=int, metavar="R",
                    help="pseudo-Bayesian design: average the criterion over R draws of the parameters from the "
                         "problem's prior (fixed seed; default 0: local design at the nominal values)")
+    p.add_argument("--prediction-draws", type=int, metavar="R",
+                   help="also predict the intervals at R draws of the parameters from the prior (10/50/90 %%, "
+                        "RMS): how much they depend on the unknown geometry (default 0: none)")
     p.add_argument("--limits", metavar="TOML", help="file with a [limits] table (a bench spec)")
     p.add_argument("--at", metavar="RESULT.json",
                    help="sequential design: linearize at the parameters of this calibration result.json "

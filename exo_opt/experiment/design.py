@@ -60,7 +60,8 @@ from exo_opt.experiment.fisher import Z95, FisherModel, prior_draws
 from exo_opt.experiment.sweep import design_sweep, sweep_toml
 from exo_opt.experiment.trajectory import Limits, design_trajectory
 
-KEYS = {"design", "criterion", "duration", "samples", "harmonics", "targets", "limits", "robust", "robust_seed"}
+KEYS = {"design", "criterion", "duration", "samples", "harmonics", "targets", "limits", "robust", "robust_seed",
+        "prediction_draws"}
 LIMIT_KEYS = {"q_min", "q_max", "speed_max", "duration_max", "rate", "noise"}
 
 
@@ -90,6 +91,7 @@ class ExperimentSettings:
     targets: list[str] | None = None
     robust: int | None = None
     robust_seed: int | None = None
+    prediction_draws: int | None = None
 
 
 @dataclass
@@ -122,6 +124,7 @@ class ExperimentDesign:
     sweep: dict = field(default_factory=dict)
     subspace: dict = field(default_factory=dict)   # criterion e: the directions it is taken over
     linearized_at: dict = field(default_factory=dict)   # sequential design: {"file", "parameters"}
+    over_prior: dict = field(default_factory=dict)   # prediction_draws: the predictions at prior draws
 
     def to_json(self) -> dict:
         def block(se):
@@ -161,6 +164,10 @@ class ExperimentDesign:
         if self.robust:
             out["robust"] = self.robust
             out["units"].update({f"robust.half_width_95_rms.{n}": unit_label(self.units.get(n, ""))
+                                 for n in self.names})
+        if self.over_prior:
+            out["prediction_over_prior"] = self.over_prior
+            out["units"].update({f"prediction_over_prior.half_width_95.{n}": unit_label(self.units.get(n, ""))
                                  for n in self.names})
         if self.sweep:
             out["sweep"] = self.sweep
@@ -212,6 +219,13 @@ class ExperimentDesign:
             u = self.target_units.get(c, "")
             lines.append(f"  target {c:<7} {format_quantity(self.targets_default[c], u):>24} "
                          f"{format_quantity(self.targets_designed[c], u):>12}")
+        if self.over_prior:
+            lines.append(f"  designed 95 % half-width over {self.over_prior['draws']} prior draws of the geometry "
+                         f"(10 % / 50 % / 90 %): the intervals above hold at the linearization point only")
+            for n, u in zip(self.names, [self.units.get(n, "") for n in self.names]):
+                q = self.over_prior["half_width_95"]["designed"][n]
+                lines.append(f"  {n:<14} {format_quantity(q['p10'], u):>12} {format_quantity(q['p50'], u):>12} "
+                             f"{format_quantity(q['p90'], u):>12}")
         rest = self.rests_on_prior(self.se_designed)
         if rest:
             lines.append(f"  left to the prior by the design (local linearization): {', '.join(rest)}")
@@ -326,7 +340,8 @@ def resolve_settings(task, settings: ExperimentSettings) -> ExperimentSettings:
         limits.check(list(task.model.inputs), float(duration))
     robust = settings.robust if settings.robust is not None else t.get("robust", 0)
     rseed = settings.robust_seed if settings.robust_seed is not None else t.get("robust_seed", 0)
-    for key, v in (("robust", robust), ("robust_seed", rseed)):
+    pdraws = settings.prediction_draws if settings.prediction_draws is not None else t.get("prediction_draws", 0)
+    for key, v in (("robust", robust), ("robust_seed", rseed), ("prediction_draws", pdraws)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ProblemError(f"{task.path}: [experiment] {key} must be an integer >= 0 "
                                f"(number of prior draws / their seed), got {v!r}")
@@ -334,7 +349,7 @@ def resolve_settings(task, settings: ExperimentSettings) -> ExperimentSettings:
                               None if duration is None else float(duration),
                               settings.samples if settings.samples is not None else t.get("samples"),
                               design, limits, _harmonics(settings.harmonics or t.get("harmonics"), design),
-                              settings.targets or t.get("targets"), int(robust), int(rseed))
+                              settings.targets or t.get("targets"), int(robust), int(rseed), int(pdraws))
 
 
 def _harmonics(h, design: str) -> int | None:
@@ -384,6 +399,39 @@ def default_covariance(problem, fisher, pool) -> np.ndarray:
         return fisher.covariance(fisher.information(pool, default_weights(problem, N) * pool.ok))
     base = np.arange(0, N, sel.decimate)
     return fisher.random_selection_covariance(pool, min(sel.count, len(base)), base)
+
+
+def _over_prior(problem, task, s, n: int, U_def: np.ndarray, U_out: np.ndarray, rows) -> dict:
+    """The predicted 95 % half-widths re-linearized at R = ``prediction_draws`` geometries θ_j drawn
+    from the prior (:func:`.fisher.prior_draws`, seed ``robust_seed``), default and designed:
+    per free component the 10 / 50 / 90 % points and the RMS over the draws [SI]. The designed
+    recording at θ_j keeps the rows whose loops close there (what the simulator records); a
+    designed sample selection keeps its rows. The RMS is the prior-averaged prediction
+    √(E_θ se²(θ)), the spread a population of subjects drawn from the prior would show."""
+    p = problem.params
+    hw = {"default": [], "designed": []}
+    for th in prior_draws(problem, s.prediction_draws, s.robust_seed):
+        fj = FisherModel(problem, task.model, theta=th)
+        pj = fj.pool(U_def)
+        hw["default"].append(Z95 * p.scale * np.sqrt(np.maximum(np.diag(default_covariance(problem, fj, pj)), 0)))
+        if rows is not None:
+            C = fj.covariance(fj.prior + pj.M[rows].sum(axis=0))
+        else:
+            pt = fj.pool(U_out)
+            C = fj.random_selection_covariance(pt, n, rows=np.flatnonzero(pt.ok))
+        hw["designed"].append(Z95 * p.scale * np.sqrt(np.maximum(np.diag(C), 0)))
+
+    def table(h):
+        h = np.array(h)
+        q = np.percentile(h, [10, 50, 90], axis=0)
+        return {nm: {"p10": float(q[0, i]), "p50": float(q[1, i]), "p90": float(q[2, i]),
+                     "rms": float(np.sqrt(np.mean(h[:, i] ** 2)))} for i, nm in enumerate(p.free_names)}
+
+    return {"draws": int(s.prediction_draws), "seed": int(s.robust_seed),
+            "what": "predicted 95 % half-width linearized at draws of the parameters from the prior "
+                    "N(theta0, sigma_p^2): 10/50/90 % points and RMS over the draws (the prior-averaged "
+                    "prediction); the design's own intervals hold at its linearization point only",
+            "half_width_95": {k: table(v) for k, v in hw.items()}}
 
 
 def _path_information(task, fisher, U: np.ndarray, n: int, what: str):
@@ -590,6 +638,9 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
         solver["robust_draws"] = int(s.robust)
     cov_def = default_covariance(problem, fisher, pool_def)
     se = lambda C: p.scale * np.sqrt(np.maximum(np.diag(C), 0.0))  # noqa: E731
+    over_prior = {}
+    if s.prediction_draws:
+        over_prior = _over_prior(problem, task, s, n, U_def, U_out, rows if s.design == "samples" else None)
     tgt = lambda C: {k: Z95 * v for k, v in fisher.target_stds(C, U_val, targets).items()}  # noqa: E731
     units = {d.name: (d.unit or "m") for d in problem.model.parameter_defaults()}
     tunits = {c.column: ("rad" if c.output in problem.model.angle_outputs or c.output in
@@ -610,6 +661,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                             solver, baseline, rows, s.limits if s.design in ("trajectory", "sweep") else None,
                             {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust,
                             sweep_block, subspace)
+    design.over_prior = over_prior
     if theta_lin is not None:
         design.linearized_at = {"file": str(at), "parameters": dict(zip(p.free_names, map(float, theta_lin[p.free]))),
                                 "what": "information, closure constraints and predicted intervals linearized at "
