@@ -16,6 +16,7 @@ designed rows and on random rows; estimates' spread against the predicted standa
     python examples/experiment_design_study.py arm-bound --offsets 0 2 5 10 --data DEV.csv
     python examples/experiment_design_study.py finger-sweep --runs 100 --duration 40
     python examples/experiment_design_study.py finger-sweep --runs 30 --duration 40 --at out/finger/result.json
+    python examples/experiment_design_study.py intervals --runs 150 [--problem finger_calibration] [--truth nominal]
 
 finger-sweep: design the sweep itself (exo-opt design-experiment --duration 40s: a multi-sine
 whose every sample closes inside the joint ranges), then the Yun Monte Carlo (fresh noise and
@@ -25,6 +26,19 @@ RESULT.json`` (a calibration of the problem, ``exo-opt calibrate problems/finger
 --out out/finger``): the sequential design, linearized at that calibrated geometry instead of the
 nominal one, and the spread is also compared with the prediction at that geometry (what the
 design can know).
+
+What is compared (both Monte Carlo studies): the truth is fixed (the testbed finger); each run
+draws fresh sensor noise, a ruler guess truth + N(0, σ_p²) clipped to the bounds (start and
+prior mean) and, for random rows, its own 50 rows. The spread is the standard deviation of
+θ̂ − θ_true of the MAP estimate: every run is solved from its ruler guess and again from the
+truth, keeps the lower cost, and runs whose best cost is implausible under the noise model
+(χ², ``plausible_fit``) are counted and left out. The predictions are the mean over random
+50-row draws of the posterior covariance (``random_selection_covariance``) linearized at the
+truth (the same random experiment), at the nominal geometry (what a design made there
+predicts) and at each run's own θ̂ with its own rows (a posteriori: what the calibration reports).
+
+intervals: the Monte Carlo against the predictions on a bundled problem's own recording (no
+design step, seconds): at the file's truth, or with ``--truth nominal`` at the nominal values.
 
 arm-bound: how narrow can the elbow l0 intervals get at all? At geometries whose only change
 from the nominal is the elbow-plane offset s = P_E.y + P_F.y − P_U.y (set through P_F.y), the
@@ -177,12 +191,14 @@ def _monte_carlo_summary(mc: dict, val: np.ndarray, val0: np.ndarray, prediction
     the lower cost of its ruler start and a second start at the truth, and runs whose best cost
     is implausible under the noise model (``plausible_fit``: 2·cost above the 1 − 1e-4 quantile
     of χ²) are counted, not averaged in. ``spread_mm`` is the standard deviation of θ̂ − θ_true
-    over those runs, ``robust_spread_mm`` 1.4826 × their median absolute deviation.
+    over those runs, ``robust_spread_mm`` 1.4826 × their median absolute deviation,
+    ``spread_ruler_start_mm`` that of the ruler-start fits alone (local minima included). The
+    validation RMS is that of the ruler-start fits (what a calibration without the truth gives).
     ``predictions``: {where: predicted se per free component [m]}; each gets a
     ``spread_over_predicted[_<where>]`` ratio (the first one without suffix)."""
     from exo_opt.experiment.study import plausible_fit
 
-    err = mc["estimates"] - mc["truth"]
+    err = mc["estimates_map"] - mc["truth"]
     good = plausible_fit(mc["cost"], mc["n_residuals"], err.shape[1])
     local = mc["cost_ruler_start"] > mc["cost"] * (1 + 1e-3) + 1e-6
     e = err[good]
@@ -196,7 +212,9 @@ def _monte_carlo_summary(mc: dict, val: np.ndarray, val0: np.ndarray, prediction
            "implausible_fits_left_out": int((~good).sum()),
            "spread_mm": dict(zip(mc["names"], (spread * 1e3).round(4).tolist())),
            "robust_spread_mm": dict(zip(mc["names"], (_spread(e) * 1e3).round(4).tolist())),
-           "spread_all_runs_mm": dict(zip(mc["names"], (err.std(axis=0, ddof=1) * 1e3).round(4).tolist()))}
+           "spread_all_map_runs_mm": dict(zip(mc["names"], (err.std(axis=0, ddof=1) * 1e3).round(4).tolist())),
+           "spread_ruler_start_mm": dict(zip(mc["names"], ((mc["estimates"] - mc["truth"]).std(axis=0, ddof=1)
+                                                           * 1e3).round(4).tolist()))}
     for i, (where, pred) in enumerate(predictions.items()):
         suffix = "" if i == 0 else f"_{where}"
         out[f"predicted_se{suffix}_mm"] = dict(zip(mc["names"], (pred * 1e3).round(4).tolist()))
@@ -214,9 +232,10 @@ def _a_posteriori(pb, model, mc: dict) -> np.ndarray:
     its own rows (``posterior_standard_errors``) [m]."""
     from exo_opt.experiment.study import plausible_fit, posterior_standard_errors
 
-    good = plausible_fit(mc["cost"], mc["n_residuals"], mc["estimates"].shape[1])
+    good = plausible_fit(mc["cost"], mc["n_residuals"], mc["estimates_map"].shape[1])
     U = pb.input_matrix(pb.data)
-    se = posterior_standard_errors(pb, model, mc["estimates"][good], [U[:, r] for r, g in zip(mc["rows"], good) if g])
+    se = posterior_standard_errors(pb, model, mc["estimates_map"][good],
+                                   [U[:, r] for r, g in zip(mc["rows"], good) if g])
     return np.sqrt(np.mean(se ** 2, axis=0))
 
 
@@ -273,9 +292,46 @@ def finger_sweep(runs: int = 100, duration: float = 40.0, criterion: str = "d", 
     return out
 
 
+def intervals(runs: int = 150, problem: str = "finger_calibration_designed", truth: str = "problem",
+              seed: int = 0) -> dict:
+    """Predicted intervals against the engine's Monte Carlo on a bundled problem's own recording,
+    no design step (module docstring: what is compared). ``truth``: "problem" (the file's testbed
+    finger) or "nominal" (the truth placed at the nominal values, where a local design is
+    linearized: the prediction at its own design point)."""
+    import dataclasses
+
+    from exo_opt.experiment.fisher import FisherModel
+    from exo_opt.experiment.study import monte_carlo_noise
+    from exo_opt.problems import load_problem
+
+    task = load_problem(ROOT / "problems" / f"{problem}.toml")
+    if truth == "nominal":
+        nominal = {d.name: d.nominal for d in task.model.parameter_defaults() if d.name in task.synthetic.truth}
+        task = dataclasses.replace(task, synthetic=dataclasses.replace(task.synthetic, truth=nominal))
+    pb = task.problem(None, 0)
+    n = pb.selection.n_selected(pb.data.n)
+    preds = {}
+    for where, th in (("truth", pb.theta_truth), ("nominal", pb.theta_nominal)):
+        fm = FisherModel(pb, task.model, theta=th)
+        pool = fm.pool(pb.input_matrix(pb.data))
+        preds[where] = fm.scale * np.sqrt(np.diag(fm.random_selection_covariance(pool, n)))
+        if where == "truth":  # the inverse of the expected information (the design criteria's)
+            I = fm.information(pool, np.full(pool.B.shape[0], n / pool.B.shape[0]) * pool.ok)
+            preds["expected_information"] = fm.scale * np.sqrt(np.diag(fm.covariance(I)))
+    mc = monte_carlo_noise(task, None, runs, seed, validation_decimate=100, second_start=True)
+    preds["a_posteriori"] = _a_posteriori(pb, task.model, mc)
+    val = np.degrees(mc["validation_rms"])
+    return {"problem": problem, "truth": truth, "recorded_rows": int(pb.data.n),
+            **_monte_carlo_summary(mc, val, np.degrees(mc["validation_rms_start"]), preds)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("which", choices=["arm", "finger", "arm-bound", "finger-sweep"])
+    ap.add_argument("which", choices=["arm", "finger", "arm-bound", "finger-sweep", "intervals"])
+    ap.add_argument("--problem", default="finger_calibration_designed",
+                    help="intervals: bundled problem (problems/NAME.toml)")
+    ap.add_argument("--truth", choices=["problem", "nominal"], default="problem",
+                    help="intervals: the file's truth, or the truth at the nominal values")
     ap.add_argument("--duration", type=float, default=40.0, help="finger-sweep: designed sweep duration [s]")
     ap.add_argument("--offsets", nargs="+", type=float, default=[0.0, 2.0, 5.0, 10.0],
                     help="arm-bound: elbow-plane offsets s [mm]")
@@ -291,6 +347,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.which == "arm-bound":
         out = arm_bound(a.offsets, a.data)
+    elif a.which == "intervals":
+        out = intervals(a.runs, a.problem, a.truth)
     elif a.which == "finger-sweep":
         out = finger_sweep(a.runs, a.duration, a.criterion, robust=a.robust, at=a.at)
     elif a.which == "arm":

@@ -64,7 +64,7 @@ def test_predicted_se_matches_the_engines_monte_carlo_spread(designed):
     mc = monte_carlo_noise(task, None, 150, seed=0, validation_decimate=100, second_start=True)
     good = plausible_fit(mc["cost"], mc["n_residuals"], len(mc["names"]))
     assert good.mean() > 0.95
-    err = (mc["estimates"] - mc["truth"])[good]
+    err = (mc["estimates_map"] - mc["truth"])[good]
     spread = err.std(axis=0, ddof=1)
     n = pb.selection.n_selected(pb.data.n)
     ratio = {}

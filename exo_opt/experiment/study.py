@@ -114,12 +114,15 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
     estimate, validation RMS, start RMS)`` is called after each run. One problem is set
     up once; each run replaces its recordings (data enter the NLP as parameters).
     ``second_start``: each run is solved a second time from the truth (same data, rows and
-    prior mean) and keeps the lower MAP cost — a study of the MAP estimate's spread needs the
-    MAP, and a start at the ruler guess can end in a local minimum that the solver reports as
-    converged (``cost_ruler_start`` > ``cost``). Returns estimates (runs, n) [SI], validation RMS
-    per run and channel [channel unit], the RMS at each run's start, success flags, the final
-    MAP cost (½ of the weighted squared residuals, data and prior) and that of the ruler start,
-    the number of weighted fit residuals per run, the fit rows and prior means [SI] per run."""
+    prior mean) and ``estimates_map`` keeps the one of lower MAP cost — a study of the MAP
+    estimate's spread needs the MAP, and a start at the ruler guess can end in a local minimum
+    that the solver reports as converged (``cost_ruler_start`` > ``cost``). ``estimates``, the
+    validation RMS and the success flags stay those of the ruler start alone (what a user's
+    calibration delivers; no truth is known there). Returns estimates (runs, n) [SI], validation
+    RMS per run and channel [channel unit], the RMS at each run's start, success flags,
+    ``estimates_map`` [SI] with its MAP ``cost`` (½ of the weighted squared residuals, data and
+    prior) and that of the ruler start, the number of weighted fit residuals per run, the fit
+    rows and prior means [SI] per run."""
     from exo_opt.signals.recording import Recording
 
     syn, vsyn = task.synthetic, task.validation_synthetic
@@ -142,7 +145,7 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
         return Recording({k: v + noise.get(k, 0.0) * rng.standard_normal(v.shape) if noise.get(k, 0.0) > 0 else v
                           for k, v in rec.columns.items()}, "<synthetic>")
 
-    est, val, val0, ok, cost, cost0, used, means = [], [], [], [], [], [], [], []
+    est, val, val0, ok, cost, cost0, used, means, est_map = [], [], [], [], [], [], [], [], []
     for r in range(runs):
         pb.data, pb.validation_data = noisy(clean), noisy(clean_v)
         pb.__dict__.pop("_prep", None)
@@ -151,11 +154,13 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
         fit_rows = pb.selection.select(pb.data.n, rng) if rows is None else rows
         sol = pb.solve(start, fit_rows, prior_mean=start, identifiability=False)
         cost0.append(float(sol.cost))
+        best = sol
         if second_start:
             alt = pb.solve(truth, fit_rows, prior_mean=start, identifiability=False)
             if alt.cost < sol.cost:
-                sol = alt
-        cost.append(float(sol.cost))
+                best = alt
+        cost.append(float(best.cost))
+        est_map.append(best.theta[p.free])
         used.append(np.asarray(fit_rows))
         means.append(start)
         est.append(sol.theta[p.free])
@@ -167,7 +172,8 @@ def monte_carlo_noise(task, rows: np.ndarray | None, runs: int, seed: int = 0,
     return {"names": p.free_names, "estimates": np.array(est), "validation_rms": np.array(val),
             "validation_rms_start": np.array(val0), "success": np.array(ok),
             "channels": [c.column for c in pb.validation_channels], "truth": truth,
-            "cost": np.array(cost), "cost_ruler_start": np.array(cost0), "rows": used,
+            "estimates_map": np.array(est_map), "cost": np.array(cost), "cost_ruler_start": np.array(cost0),
+            "rows": used,
             "prior_mean": np.array(means), "n_residuals": np.array([len(u) * len(pb.fit_channels) for u in used])}
 
 
