@@ -13,6 +13,7 @@ as the *default excitation*) and an optional ``[experiment]`` table of the probl
     targets = ["l5", "l6"]              # validation columns of the target criterion (default all)
     robust = 8                          # pseudo-Bayesian design over 8 prior draws of θ (default 0: local)
     robust_seed = 0                     # seed of those draws
+    prediction_draws = 16               # also predict the intervals at 16 prior draws (default 0)
     [experiment.limits]                 # a bench spec's [limits]: per model input, in order
     q_min = [...]; q_max = [...]; speed_max = 1.0; duration_max = 60.0; rate = 50.0
 
@@ -37,12 +38,18 @@ sweep and the predictions are linearized at the parameters of a calibration's re
 (:func:`linearization_point`) instead of the nominal θ₀ — the design of the next recording once
 one calibration has moved the geometry; experiment.json gets ``linearized_at``.
 
-Predictions use the Fisher information at the nominal θ₀ (:mod:`.fisher`): for the default
-excitation the expected information of the problem's own selection (``random``/``uniform``
-count of N rows: count/N of the whole recording's information; ``all``: all rows), for the
-design that of the designed samples. experiment.json holds, per free parameter, the
-predicted standard error and 95 % interval θ₀ ± 1.96·se [SI] for both, and per target
-quantity the RMS over the validation poses of the predicted 95 % half-width [its unit].
+Predictions use the Fisher information at the nominal θ₀ (:mod:`.fisher`). The criteria take
+the expected information of a random selection (count/N of the whole recording's
+information); the predicted covariance of a random selection of count rows — the default
+excitation's ``random`` selection, a designed trajectory or sweep — is the mean over the draws
+of the posterior covariance, E_S[(P + Σ_{k∈S} B_kᵀB_k)⁻¹] (:func:`default_covariance`,
+:meth:`.fisher.FisherModel.random_selection_covariance`), and that of fixed rows (designed
+samples, ``all``, ``uniform``) the inverse of their information. experiment.json holds, per
+free parameter, the predicted standard error and 95 % interval θ₀ ± 1.96·se [SI] for both, and
+per target quantity the RMS over the validation poses of the predicted 95 % half-width [its
+unit]. ``prediction_draws = R`` (``--prediction-draws R``) adds the same predictions
+re-linearized at R prior draws of θ (10 / 50 / 90 %, RMS): how much they depend on the unknown
+geometry.
 """
 
 from __future__ import annotations

@@ -249,12 +249,14 @@ class FisherModel:
             return self.covariance(self.prior + M.sum(axis=0))
         rng = np.random.default_rng(seed)
         S = np.argsort(rng.random((int(draws), len(rows))), axis=1)[:, :n]
-        info = self.prior[None] + M[S].sum(axis=1)
+        W = np.zeros((len(S), len(rows)))     # W[j, k] = 1 when draw j holds row k
+        np.put_along_axis(W, S, 1.0, axis=1)
+        d = self.prior.shape[0]
+        info = self.prior[None] + (W @ M.reshape(len(rows), d * d)).reshape(len(S), d, d)
         try:
-            inv = np.linalg.inv(info)
+            return np.linalg.inv(info).mean(axis=0)
         except np.linalg.LinAlgError:
-            inv = np.linalg.pinv(info, hermitian=True)
-        return inv.mean(axis=0)
+            return np.mean([self.covariance(I) for I in info], axis=0)
 
     def standard_errors(self, info: np.ndarray) -> dict[str, float]:
         """Predicted standard errors s·√diag(I⁻¹) per free component [SI]."""
