@@ -110,3 +110,22 @@ def test_prediction_over_prior_draws_shows_how_much_the_intervals_depend_on_the_
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--prediction-draws" in err[0]
     assert not (tmp_path / "bad").exists()
+
+
+def test_intervals_study_example_runs():
+    """examples/experiment_design_study.py intervals is a fixture: two runs on the designed
+    problem at its truth, every prediction reported."""
+    import importlib.util
+
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("study", ROOT / "examples" / "experiment_design_study.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = mod.intervals(runs=2)
+    assert out["runs"] == 2 and out["truth"] == "problem" and out["recorded_rows"] == 2000
+    for k in ("spread_over_predicted", "spread_over_predicted_nominal", "spread_over_predicted_a_posteriori",
+              "spread_over_predicted_expected_information"):
+        assert set(out[k]) == set(INFORMED) | {"l_FG", "l_GH"}
+    # the testbed finger is better determined on x_A than the nominal geometry (0.33 vs 0.71 mm)
+    assert out["predicted_se_mm"]["x_A"] < 0.6 * out["predicted_se_nominal_mm"]["x_A"]
