@@ -13,6 +13,7 @@ as the *default excitation*) and an optional ``[experiment]`` table of the probl
     targets = ["l5", "l6"]              # validation columns of the target criterion (default all)
     robust = 8                          # pseudo-Bayesian design over 8 prior draws of θ (default 0: local)
     robust_seed = 0                     # seed of those draws
+    prediction_draws = 16               # also predict the intervals at 16 prior draws (default 0)
     [experiment.limits]                 # a bench spec's [limits]: per model input, in order
     q_min = [...]; q_max = [...]; speed_max = 1.0; duration_max = 60.0; rate = 50.0
 
@@ -37,12 +38,18 @@ sweep and the predictions are linearized at the parameters of a calibration's re
 (:func:`linearization_point`) instead of the nominal θ₀ — the design of the next recording once
 one calibration has moved the geometry; experiment.json gets ``linearized_at``.
 
-Predictions use the Fisher information at the nominal θ₀ (:mod:`.fisher`): for the default
-excitation the expected information of the problem's own selection (``random``/``uniform``
-count of N rows: count/N of the whole recording's information; ``all``: all rows), for the
-design that of the designed samples. experiment.json holds, per free parameter, the
-predicted standard error and 95 % interval θ₀ ± 1.96·se [SI] for both, and per target
-quantity the RMS over the validation poses of the predicted 95 % half-width [its unit].
+Predictions use the Fisher information at the nominal θ₀ (:mod:`.fisher`). The criteria take
+the expected information of a random selection (count/N of the whole recording's
+information); the predicted covariance of a random selection of count rows — the default
+excitation's ``random`` selection, a designed trajectory or sweep — is the mean over the draws
+of the posterior covariance, E_S[(P + Σ_{k∈S} B_kᵀB_k)⁻¹] (:func:`default_covariance`,
+:meth:`.fisher.FisherModel.random_selection_covariance`), and that of fixed rows (designed
+samples, ``all``, ``uniform``) the inverse of their information. experiment.json holds, per
+free parameter, the predicted standard error and 95 % interval θ₀ ± 1.96·se [SI] for both, and
+per target quantity the RMS over the validation poses of the predicted 95 % half-width [its
+unit]. ``prediction_draws = R`` (``--prediction-draws R``) adds the same predictions
+re-linearized at R prior draws of θ (10 / 50 / 90 %, RMS): how much they depend on the unknown
+geometry.
 """
 
 from __future__ import annotations
@@ -60,7 +67,8 @@ from exo_opt.experiment.fisher import Z95, FisherModel, prior_draws
 from exo_opt.experiment.sweep import design_sweep, sweep_toml
 from exo_opt.experiment.trajectory import Limits, design_trajectory
 
-KEYS = {"design", "criterion", "duration", "samples", "harmonics", "targets", "limits", "robust", "robust_seed"}
+KEYS = {"design", "criterion", "duration", "samples", "harmonics", "targets", "limits", "robust", "robust_seed",
+        "prediction_draws"}
 LIMIT_KEYS = {"q_min", "q_max", "speed_max", "duration_max", "rate", "noise"}
 
 
@@ -90,6 +98,7 @@ class ExperimentSettings:
     targets: list[str] | None = None
     robust: int | None = None
     robust_seed: int | None = None
+    prediction_draws: int | None = None
 
 
 @dataclass
@@ -122,6 +131,7 @@ class ExperimentDesign:
     sweep: dict = field(default_factory=dict)
     subspace: dict = field(default_factory=dict)   # criterion e: the directions it is taken over
     linearized_at: dict = field(default_factory=dict)   # sequential design: {"file", "parameters"}
+    over_prior: dict = field(default_factory=dict)   # prediction_draws: the predictions at prior draws
 
     def to_json(self) -> dict:
         def block(se):
@@ -161,6 +171,10 @@ class ExperimentDesign:
         if self.robust:
             out["robust"] = self.robust
             out["units"].update({f"robust.half_width_95_rms.{n}": unit_label(self.units.get(n, ""))
+                                 for n in self.names})
+        if self.over_prior:
+            out["prediction_over_prior"] = self.over_prior
+            out["units"].update({f"prediction_over_prior.half_width_95.{n}": unit_label(self.units.get(n, ""))
                                  for n in self.names})
         if self.sweep:
             out["sweep"] = self.sweep
@@ -212,6 +226,13 @@ class ExperimentDesign:
             u = self.target_units.get(c, "")
             lines.append(f"  target {c:<7} {format_quantity(self.targets_default[c], u):>24} "
                          f"{format_quantity(self.targets_designed[c], u):>12}")
+        if self.over_prior:
+            lines.append(f"  designed 95 % half-width over {self.over_prior['draws']} prior draws of the geometry "
+                         f"(10 % / 50 % / 90 %): the intervals above hold at the linearization point only")
+            for n, u in zip(self.names, [self.units.get(n, "") for n in self.names]):
+                q = self.over_prior["half_width_95"]["designed"][n]
+                lines.append(f"  {n:<14} {format_quantity(q['p10'], u):>12} {format_quantity(q['p50'], u):>12} "
+                             f"{format_quantity(q['p90'], u):>12}")
         rest = self.rests_on_prior(self.se_designed)
         if rest:
             lines.append(f"  left to the prior by the design (local linearization): {', '.join(rest)}")
@@ -326,7 +347,8 @@ def resolve_settings(task, settings: ExperimentSettings) -> ExperimentSettings:
         limits.check(list(task.model.inputs), float(duration))
     robust = settings.robust if settings.robust is not None else t.get("robust", 0)
     rseed = settings.robust_seed if settings.robust_seed is not None else t.get("robust_seed", 0)
-    for key, v in (("robust", robust), ("robust_seed", rseed)):
+    pdraws = settings.prediction_draws if settings.prediction_draws is not None else t.get("prediction_draws", 0)
+    for key, v in (("robust", robust), ("robust_seed", rseed), ("prediction_draws", pdraws)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise ProblemError(f"{task.path}: [experiment] {key} must be an integer >= 0 "
                                f"(number of prior draws / their seed), got {v!r}")
@@ -334,7 +356,7 @@ def resolve_settings(task, settings: ExperimentSettings) -> ExperimentSettings:
                               None if duration is None else float(duration),
                               settings.samples if settings.samples is not None else t.get("samples"),
                               design, limits, _harmonics(settings.harmonics or t.get("harmonics"), design),
-                              settings.targets or t.get("targets"), int(robust), int(rseed))
+                              settings.targets or t.get("targets"), int(robust), int(rseed), int(pdraws))
 
 
 def _harmonics(h, design: str) -> int | None:
@@ -370,6 +392,53 @@ def default_weights(problem, n_rows: int) -> np.ndarray:
     else:  # random or designed: count of the rows, each equally likely
         w[base] = min(sel.count, len(base)) / len(base)
     return w
+
+
+def default_covariance(problem, fisher, pool) -> np.ndarray:
+    """Predicted covariance of the scaled variables for the problem's own selection from its
+    recording (``pool``): a ``random`` (or ``designed``, here as random) selection of count rows
+    gives E_S[(P + Σ_{k∈S} B_kᵀB_k)⁻¹] over the draws S
+    (:meth:`~.fisher.FisherModel.random_selection_covariance`); ``all`` / ``uniform`` fit fixed
+    rows, I⁻¹ of those [1]."""
+    sel = problem.selection
+    N = pool.B.shape[0]
+    if sel.mode in ("all", "uniform"):
+        return fisher.covariance(fisher.information(pool, default_weights(problem, N) * pool.ok))
+    base = np.arange(0, N, sel.decimate)
+    return fisher.random_selection_covariance(pool, min(sel.count, len(base)), base)
+
+
+def _over_prior(problem, task, s, n: int, U_def: np.ndarray, U_out: np.ndarray, rows) -> dict:
+    """The predicted 95 % half-widths re-linearized at R = ``prediction_draws`` geometries θ_j drawn
+    from the prior (:func:`.fisher.prior_draws`, seed ``robust_seed``), default and designed:
+    per free component the 10 / 50 / 90 % points and the RMS over the draws [SI]. The designed
+    recording at θ_j keeps the rows whose loops close there (what the simulator records); a
+    designed sample selection keeps its rows. The RMS is the prior-averaged prediction
+    √(E_θ se²(θ)), the spread a population of subjects drawn from the prior would show."""
+    p = problem.params
+    hw = {"default": [], "designed": []}
+    for th in prior_draws(problem, s.prediction_draws, s.robust_seed):
+        fj = FisherModel(problem, task.model, theta=th)
+        pj = fj.pool(U_def)
+        hw["default"].append(Z95 * p.scale * np.sqrt(np.maximum(np.diag(default_covariance(problem, fj, pj)), 0)))
+        if rows is not None:
+            C = fj.covariance(fj.prior + pj.M[rows].sum(axis=0))
+        else:
+            pt = fj.pool(U_out)
+            C = fj.random_selection_covariance(pt, n, rows=np.flatnonzero(pt.ok))
+        hw["designed"].append(Z95 * p.scale * np.sqrt(np.maximum(np.diag(C), 0)))
+
+    def table(h):
+        h = np.array(h)
+        q = np.percentile(h, [10, 50, 90], axis=0)
+        return {nm: {"p10": float(q[0, i]), "p50": float(q[1, i]), "p90": float(q[2, i]),
+                     "rms": float(np.sqrt(np.mean(h[:, i] ** 2)))} for i, nm in enumerate(p.free_names)}
+
+    return {"draws": int(s.prediction_draws), "seed": int(s.robust_seed),
+            "what": "predicted 95 % half-width linearized at draws of the parameters from the prior "
+                    "N(theta0, sigma_p^2): 10/50/90 % points and RMS over the draws (the prior-averaged "
+                    "prediction); the design's own intervals hold at its linearization point only",
+            "half_width_95": {k: table(v) for k, v in hw.items()}}
 
 
 def _path_information(task, fisher, U: np.ndarray, n: int, what: str):
@@ -489,6 +558,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                                       zip(p.free_names, np.sqrt(np.maximum(np.diag(fisher.covariance(I_g)), 0)) * p.scale)}}
         rows = sel.rows
         I_des = fisher.prior + pool_def.M[rows].sum(axis=0)
+        cov_des = fisher.covariance(I_des)
         tcol = problem.time_column if problem.time_column in problem.data.columns else None
         t_out = problem.data.columns[tcol][rows] if tcol else rows.astype(float)
         U_out = U_def[:, rows]
@@ -506,6 +576,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                                      else None), basis=V_e)
         t_design = time.perf_counter() - t0
         pool, I_des = _path_information(task, fisher, sw.U, n, "sweep")
+        cov_des = fisher.random_selection_covariance(pool, n)
         t_out, U_out = sw.t, sw.U
         H = sw.path.a.shape[1]
         solver = {"method": f"IPOPT, multi-sine sweep on {H} harmonics of 1/T, loops closed at every pose "
@@ -536,6 +607,7 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                                  thetas=draws, basis=V_e)
         t_design = time.perf_counter() - t0
         pool, I_des = _path_information(task, fisher, traj.U, n, "path")
+        cov_des = fisher.random_selection_covariance(pool, n)
         t_out, U_out = traj.t, traj.U
         solver = {"method": f"IPOPT, Fourier path, {s.harmonics} harmonics", "time_s": t_design,
                   "iterations": traj.iterations, "status": traj.status, "success": traj.success,
@@ -544,21 +616,24 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
     robust = {}
     if s.robust:
         w_def = default_weights(problem, problem.data.n)
-        I_def_r, I_des_r = [], []
+        I_def_r, I_des_r, C_def_r, C_des_r = [], [], [], []
         for fj in fishers:
             pj = fj.pool(U_def)
             I_def_r.append(fj.information(pj, w_def * pj.ok))
+            C_def_r.append(default_covariance(problem, fj, pj))
             if s.design == "samples":
                 I_des_r.append(fj.prior + pj.M[rows].sum(axis=0))
+                C_des_r.append(fj.covariance(I_des_r[-1]))
             else:
                 pt = fj.pool(U_out)
                 I_des_r.append(fj.information(pt, np.full(len(t_out), min(n, len(t_out)) / len(t_out)) * pt.ok))
+                C_des_r.append(fj.random_selection_covariance(pt, n))
 
         def mean_cost(Is):
             return float(np.mean([crit_cost(I, Tj, 1) for I, Tj in zip(Is, Ts)]))
 
-        def hw_rms(Is):
-            se = np.array([p.scale * np.sqrt(np.maximum(np.diag(fisher.covariance(I)), 0.0)) for I in Is])
+        def hw_rms(Cs):
+            se = np.array([p.scale * np.sqrt(np.maximum(np.diag(C), 0.0)) for C in Cs])
             return {nm: float(Z95 * v) for nm, v in zip(p.free_names, np.sqrt(np.mean(se ** 2, axis=0)))}
 
         robust = {"draws": int(s.robust), "seed": int(s.robust_seed),
@@ -566,10 +641,14 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                           "(pseudo-Bayesian design); half-widths: RMS over the draws of the predicted 95 % "
                           "half-width, each at its own theta",
                   "criterion": {"default": mean_cost(I_def_r), "designed": mean_cost(I_des_r)},
-                  "half_width_95_rms": {"default": hw_rms(I_def_r), "designed": hw_rms(I_des_r)}}
+                  "half_width_95_rms": {"default": hw_rms(C_def_r), "designed": hw_rms(C_des_r)}}
         solver["robust_draws"] = int(s.robust)
-    se = lambda I: p.scale * np.sqrt(np.maximum(np.diag(fisher.covariance(I)), 0.0))  # noqa: E731
-    tgt = lambda I: {k: Z95 * v for k, v in fisher.target_stds(fisher.covariance(I), U_val, targets).items()}  # noqa: E731
+    cov_def = default_covariance(problem, fisher, pool_def)
+    se = lambda C: p.scale * np.sqrt(np.maximum(np.diag(C), 0.0))  # noqa: E731
+    over_prior = {}
+    if s.prediction_draws:
+        over_prior = _over_prior(problem, task, s, n, U_def, U_out, rows if s.design == "samples" else None)
+    tgt = lambda C: {k: Z95 * v for k, v in fisher.target_stds(C, U_val, targets).items()}  # noqa: E731
     units = {d.name: (d.unit or "m") for d in problem.model.parameter_defaults()}
     tunits = {c.column: ("rad" if c.output in problem.model.angle_outputs or c.output in
                          getattr(task.model, "angle_outputs", []) else "m") for c in targets}
@@ -584,11 +663,12 @@ def design_experiment(task, settings: ExperimentSettings | None = None, data: Pa
                     "what": "parameter combinations no data of the default excitation inform (eigenvalue of its "
                             "data information below 1e-9 x the largest); they keep the prior whatever the design"}
     design = ExperimentDesign(task.name, s.design, s.criterion, n, columns, np.asarray(t_out, float), U_out,
-                            list(p.free_names), fisher.theta[p.free], se(I_def), se(I_des), cost_def,
-                            cost_des, tgt(I_def) if targets else {}, tgt(I_des) if targets else {}, tunits,
+                            list(p.free_names), fisher.theta[p.free], se(cov_def), se(cov_des), cost_def,
+                            cost_des, tgt(cov_def) if targets else {}, tgt(cov_des) if targets else {}, tunits,
                             solver, baseline, rows, s.limits if s.design in ("trajectory", "sweep") else None,
                             {nm: units.get(nm, "") for nm in p.free_names}, p.std[p.free].copy(), robust,
                             sweep_block, subspace)
+    design.over_prior = over_prior
     if theta_lin is not None:
         design.linearized_at = {"file": str(at), "parameters": dict(zip(p.free_names, map(float, theta_lin[p.free]))),
                                 "what": "information, closure constraints and predicted intervals linearized at "
