@@ -14,7 +14,7 @@ Layout (every table documented in docs/calibration.md; unknown keys are errors):
     [data]         csv, time, strict
     [data.synthetic]  truth, duration, rate, noise, [[data.synthetic.sweep]], sweep_file
     [validation]   csv | synthetic = {duration, phase_shift, seed_offset}
-    [monte_carlo]  runs, spread, center, resample, prior_mean, tolerance, validate
+    [monte_carlo]  runs, spread, center, resample, prior_mean, tolerance, validate, restarts
     [solver]       tol, max_iter, hessian, print_level, starts, expand, separable, ipopt
     [baseline]     method = "pinv_iteration" | "scipy_least_squares", ...
 
@@ -377,7 +377,7 @@ def load(path: Path, table: dict) -> CalibrationTask:
         val_syn = SyntheticValidation(number(vs, "duration", where, unit="s", positive=True) if "duration" in vs else None,
                                       number(vs, "phase_shift", where, 1.0), int(number(vs, "seed_offset", where, 1000)))
     mc = dict(_table(table, "monte_carlo", str(path)))
-    check_keys(mc, {"runs", "spread", "center", "resample", "prior_mean", "tolerance", "validate"},
+    check_keys(mc, {"runs", "spread", "center", "resample", "prior_mean", "tolerance", "validate", "restarts"},
                f"{path}: [monte_carlo]")
     baseline = table.get("baseline")
     if baseline is not None and not isinstance(baseline, dict):

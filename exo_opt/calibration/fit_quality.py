@@ -22,7 +22,14 @@ whether it is a *good* fit (:func:`assess`); a failed one makes the status
 
 When ``fit_vs_nominal`` or ``validation_vs_nominal`` fails a local minimum is the likely
 cause, so :func:`multistart` tries more starting guesses and keeps the best successful
-solve by weighted fit χ²; the checks are then repeated on it.
+solve by weighted fit χ²; the checks are then repeated on it. The same restarts are tried
+when the fit's χ² is implausible under its own noise model (:func:`implausible`: above the
+1 − 10⁻⁴ quantile of χ²(ν)) even if it passes the ``chi2`` check's model-error allowance: a
+converged solve from a ruler guess can stop in a local minimum with χ²/ν of 2–30 (measured
+on the finger's Yun protocol, 50 samples: 7 of 60 Monte Carlo runs, each 2× to 4000× the
+cost of the same data solved from the truth), which no model error of the synthetic
+problem explains. A model that misses an effect keeps its χ², and the restarts find no
+better solve.
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ CHI2_Z = 5.0  # plus five standard deviations of the χ² law
 VALIDATION_FACTOR = 1.1  # validation RMS 10 % worse than nominal
 LOCAL_MINIMUM_CHECKS = ("fit_vs_nominal", "validation_vs_nominal")
 MULTISTART = 8  # extra starts tried when a local minimum is the likely cause
+IMPLAUSIBLE_ALPHA = 1e-4  # χ² above its 1 − α quantile: the restarts are tried
 
 
 @dataclass
@@ -111,3 +119,23 @@ def failed(checks: list[FitCheck]) -> list[FitCheck]:
 
 def local_minimum_likely(checks: list[FitCheck]) -> bool:
     return any(c.name in LOCAL_MINIMUM_CHECKS for c in failed(checks))
+
+
+def implausible_cost(cost: float, n_residuals: int, n_free: int, alpha: float = IMPLAUSIBLE_ALPHA) -> bool:
+    """The same test on a solve's MAP cost ½‖r‖² (data and prior residuals, as the solver
+    reports it) without evaluating the model again: 2·cost above the 1 − α quantile of
+    χ²(n_residuals + n_free) (a MAP has 2·cost ≈ n_residuals: the n_free prior residuals
+    and the n_free fitted directions about cancel)."""
+    from scipy.stats import chi2 as chi2_law
+
+    return bool(2.0 * cost > chi2_law.ppf(1.0 - alpha, max(int(n_residuals) + int(n_free), 1)))
+
+
+def implausible(problem, theta: np.ndarray, rows: np.ndarray, alpha: float = IMPLAUSIBLE_ALPHA) -> bool:
+    """Whether the weighted fit χ² at θ (:func:`weighted_chi2`) lies above the 1 − α quantile
+    of χ²(ν), ν = residuals − free parameters: more misfit than the stated noise allows."""
+    from scipy.stats import chi2 as chi2_law
+
+    chi2, n = weighted_chi2(problem, theta, rows)
+    nu = max(n - problem.params.n_free, 1)
+    return bool(chi2 > chi2_law.ppf(1.0 - alpha, nu))

@@ -19,7 +19,10 @@ class MonteCarloSummary:
     estimates: (runs × n_free) [SI]; success: IPOPT success per run; starts: starting
     guesses; truth: reference values of the free components (None if unknown);
     tolerance: |estimate − truth| per component counted as "near truth" [SI];
-    validation_rms: (runs × n_validation channels) after each run (NaN if not computed).
+    validation_rms: (runs × n_validation channels) after each run (NaN if not computed);
+    restarted: runs whose first fit had an implausible χ² and were solved again from more
+    starts (:class:`~exo_opt.calibration.study.MonteCarloSettings` ``restarts``); costs: the
+    MAP cost ½‖r‖² of each run's kept solve.
     """
 
     names: list[str]
@@ -33,6 +36,8 @@ class MonteCarloSummary:
     validation_channels: list[str] = field(default_factory=list)
     validation_rms: np.ndarray | None = None
     start_spread: np.ndarray | None = None
+    restarted: np.ndarray | None = None
+    costs: np.ndarray | None = None
 
     @property
     def runs(self) -> int:
@@ -55,6 +60,7 @@ class MonteCarloSummary:
                           if self.start_spread is not None else None),
             "iterations_median": float(np.median(self.iterations)) if self.runs else None,
             "time_s_median": float(np.median(self.times)) if self.runs else None,
+            "restarted": int(np.sum(self.restarted)) if self.restarted is not None else 0,
         }
         if self.truth is not None:
             near = self.near_truth()

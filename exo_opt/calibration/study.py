@@ -25,7 +25,10 @@ class MonteCarloSettings:
     """runs: number of runs; spread: start σ per free component (None: prior σ / scale) [SI];
     center: "truth" | "nominal"; resample: new random sample draw per run;
     prior_mean: "start" | "nominal"; tolerance: |estimate − truth| counted near truth [SI];
-    validate: compute validation RMS per run."""
+    validate: compute validation RMS per run; restarts: a run whose fit χ² is implausible
+    (:func:`~exo_opt.calibration.fit_quality.implausible`) is solved again from up to this
+    many starts around its own (its start spread, seeded per run) until one is plausible, and
+    keeps the lowest cost, as a calibration does (0: the bare protocol, one solve per run)."""
 
     runs: int = 100
     spread: object = None
@@ -34,6 +37,7 @@ class MonteCarloSettings:
     prior_mean: str = "start"
     tolerance: float = 1e-3
     validate: bool = True
+    restarts: int = 8
 
     def __post_init__(self):
         if self.center not in ("truth", "nominal"):
@@ -42,6 +46,8 @@ class MonteCarloSettings:
             raise ProblemError(f"monte_carlo.prior_mean '{self.prior_mean}' unknown; valid: start, nominal")
         if self.runs < 1:
             raise ProblemError(f"monte_carlo.runs must be >= 1, got {self.runs}")
+        if isinstance(self.restarts, bool) or not isinstance(self.restarts, (int, np.integer)) or self.restarts < 0:
+            raise ProblemError(f"monte_carlo.restarts must be a whole number >= 0, got {self.restarts!r}")
 
 
 def _spread(problem: CalibrationProblem, spread) -> np.ndarray:
@@ -53,11 +59,30 @@ def _spread(problem: CalibrationProblem, spread) -> np.ndarray:
 
 
 def _task(args) -> dict:
-    problem, start, rows, prior_mean, validate = args
+    problem, start, rows, prior_mean, validate, restarts = args
     pb = cached(problem.token, lambda: problem)
     sol = pb.solve(start, rows, prior_mean, identifiability=False)
+    restarted = False
+    if restarts[0] > 0 and sol.success:
+        from exo_opt.calibration import fit_quality as fq
+
+        m = len(rows) * len(pb.fit_channels)
+        if fq.implausible_cost(sol.cost, m, pb.params.n_free):
+            # what a calibration does with such a fit (calibrate's goodness of fit): more
+            # starts around the same guess, the same objective (data, rows, prior mean)
+            restarted = True
+            n, spread, seed = restarts
+            rng = np.random.default_rng(seed)
+            p = pb.params
+            for _ in range(n):
+                alt = pb.solve(p.clip(np.asarray(start, float) + spread * rng.standard_normal(p.n_free)), rows,
+                               prior_mean, identifiability=False)
+                if alt.success and alt.cost < sol.cost:
+                    sol = alt
+                    if not fq.implausible_cost(sol.cost, m, p.n_free):
+                        break
     out = {"theta": sol.theta[pb.params.free], "success": sol.success, "iterations": sol.iterations,
-           "time_s": sol.time_s, "cost": sol.cost}
+           "time_s": sol.time_s, "cost": sol.cost, "restarted": restarted}
     if validate and pb.validation_channels:
         out["validation"] = pb.residual_rms(sol.theta, pb.validation_data, pb.validation_channels)
     return out
@@ -73,11 +98,11 @@ def monte_carlo(problem: CalibrationProblem, settings: MonteCarloSettings, seed:
     spread = _spread(problem, settings.spread)
     tasks = []
     fixed_rows = problem.fit_rows(np.random.default_rng(seed))
-    for _ in range(settings.runs):
+    for r in range(settings.runs):
         start = p.clip(center + spread * rng.standard_normal(p.n_free))
         rows = problem.fit_rows(rng) if settings.resample else fixed_rows
         pm = start if settings.prior_mean == "start" else None
-        tasks.append((problem, start, rows, pm, settings.validate))
+        tasks.append((problem, start, rows, pm, settings.validate, (int(settings.restarts), spread, [seed, r, 1931])))
     executor = executor or Executor(workers=1)
     res = executor.map(_task, tasks, desc="monte carlo")
     nv = len(problem.validation_channels)
@@ -93,6 +118,8 @@ def monte_carlo(problem: CalibrationProblem, settings: MonteCarloSettings, seed:
         validation_channels=[c.column for c in problem.validation_channels],
         validation_rms=np.array([r.get("validation", np.full(nv, np.nan)) for r in res]) if nv else None,
         start_spread=spread,
+        restarted=np.array([r.get("restarted", False) for r in res], dtype=bool),
+        costs=np.array([r["cost"] for r in res], dtype=float),
     )
 
 
@@ -141,11 +168,11 @@ def _goodness_of_fit(problem: CalibrationProblem, best, rows, spread, seed: int)
         return fq.assess(problem, sol.theta, problem.theta_nominal, rows, vb, va)
 
     checks = checks_of(best)
-    if not fq.local_minimum_likely(checks):
+    if not (fq.local_minimum_likely(checks) or fq.implausible(problem, best.theta, rows)):
         return checks, None
     p = problem.params
     rng = np.random.default_rng([seed, 1931])
-    first = [c.name for c in fq.failed(checks)]
+    first = [c.name for c in fq.failed(checks)] or ["implausible_chi2"]
     kept, kept_chi2 = best, fq.weighted_chi2(problem, best.theta, rows)[0]
     for _ in range(fq.MULTISTART):
         sol = problem.solve(p.clip(p.nominal[p.free] + spread * rng.standard_normal(p.n_free)), rows)
