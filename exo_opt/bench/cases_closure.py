@@ -137,7 +137,7 @@ def cases(quick: bool) -> list[BenchCase]:
         BenchCase("closure_jacobian_single", "scipy.optimize.fsolve (Pinocchio residual + Jacobian) + numpy IFT",
                   setup_single, repeats=3, unit_scale=n_single, goal=Goal(max_s=50e-6)),
         BenchCase("closure_jacobian_batch_10k", "scipy.optimize.fsolve over the same grid",
-                  setup_batch, repeats=1 if quick else 3, target="10⁴ configurations ≤ 0.5 s" + (
+                  setup_batch, repeats=3, target="10⁴ configurations ≤ 0.5 s" + (
                       f" (quick: {n_grid * n_grid} configurations at the same rate, ≤ {0.5 * n_grid ** 2 / 1e4:.2f} s)"
                       if quick else ""),
                   goal=Goal(max_s=0.5 * n_grid * n_grid / 10_000)),
