@@ -548,7 +548,7 @@ class Fitter:
         act = self.active(names)
         if not act:
             return self.evaluate(names, {})
-        p = self.problem(names).params
+        p = self.problem(names, self.window(names, dict(start or {}))).params  # the first start's window
         starts = [dict(start or {})]
         nominal = self.plant.nominal_defaults()
         if not names and nominal and self.settings.nominal_starts:
@@ -571,7 +571,7 @@ class Fitter:
             if skey not in self._solves:
                 if len(self._solves) > 128:
                     self._solves.clear()
-                self._solves[skey] = self._solve_in_windows(names, th0, train)
+                self._solves[skey] = self._solve_in_windows(names, th0, train, p.names)
             sols.append(self._solves[skey])
         f = None
         if len({w for _, w in sols}) == 1:  # one copy: the lower MAP cost on it wins
@@ -594,14 +594,12 @@ class Fitter:
         f.success, f.iterations, f.time_s = sol.success, sol.iterations, sol.time_s
         return f
 
-    def _solve_in_windows(self, names: list[str], th0: np.ndarray, train) -> tuple:
+    def _solve_in_windows(self, names: list[str], th0: np.ndarray, train, names_all: list[str]) -> tuple:
         """One solve of a set from θ₀ (the engine's full θ vector) on the fitting rows inside
-        ``train``, in the plant's fitting window of θ₀; a solution that leaves its window is
-        solved again from there in the window it moved to (the plant's
-        :meth:`~exo_opt.diagnosis.plant.Plant.fitting_window`), until it stays. Returns
-        (solution, window)."""
-        pr = self.problem(names)
-        names_all = pr.params.names
+        ``train``, in the plant's fitting window of θ₀ (``names_all``: the components of θ₀);
+        a solution that leaves its window is solved again from there in the window it moved to
+        (the plant's :meth:`~exo_opt.diagnosis.plant.Plant.fitting_window`), until it stays.
+        Returns (solution, window)."""
         window = self.window(names, dict(zip(names_all, th0)))
         effs = [fx.create(n) for n in canonical(names)]
         for _ in range(WINDOW_MOVES + 1):
