@@ -190,3 +190,18 @@ def test_a_delay_fitted_in_windows_matches_the_whole_range_fit(plant, sim, delay
     for k in a.theta:
         assert abs(a.theta[k] - b.theta[k]) <= 1.0 * b.se[k], k
     assert abs(a.chi2 - b.chi2) <= 10.0 and a.chi2 / a.n < 1.1  # χ² per sample ≈ 1 at the noise floor
+
+
+def test_the_doctor_answers_the_same_with_delay_windows_at_the_end_of_the_range(plant, sim):
+    # a 27 ms delay sits in the last window (24 … 30 ms, k₀ = J − W): every window move of
+    # the search must end there, and the diagnosis equals the whole-range plant's
+    import dataclasses
+
+    rec = Recording(hidden_case(sim, [fx.create("time_delay", delay=0.027)], bench_excitation(16.0), 16.0,
+                                seed=7).recording.columns)
+    a = Workflow(plant, rec, settings=SETTINGS).run()
+    b = Workflow(dataclasses.replace(plant, delay_window=None), rec, settings=SETTINGS).run()
+    assert a.effect_names == b.effect_names == ["time_delay"] and a.verdict == b.verdict == "explained"
+    assert a.final.theta["time_delay.delay"] == pytest.approx(0.027, abs=3 * a.final.se["time_delay.delay"])
+    assert a.final.theta["time_delay.delay"] == pytest.approx(b.final.theta["time_delay.delay"], rel=1e-6)
+    assert a.final.chi2 == pytest.approx(b.final.chi2, rel=1e-6)
