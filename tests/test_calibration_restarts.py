@@ -55,6 +55,18 @@ def test_monte_carlo_restarts_only_the_implausible_runs_and_never_worsens_them(f
     assert kept.to_json()["restarted"] == int(flagged.sum())
 
 
+def test_the_summary_says_how_many_runs_were_restarted(tmp_path, capsys):
+    capsys.readouterr()
+    code = main(["calibrate", str(ROOT / "problems" / "finger_calibration.toml"), "--monte-carlo", "30", "--seed", "0",
+                 "--out", str(tmp_path / "o"), "--no-progress"])
+    out = capsys.readouterr().out
+    import json
+
+    n = json.loads((tmp_path / "o" / "result.json").read_text())["monte_carlo"]["restarted"]
+    line = next(x for x in out.splitlines() if "Monte Carlo:" in x)
+    assert code == 0 and n >= 1 and f"; {n} solved again from more starts" in line, out
+
+
 @pytest.mark.parametrize("value", [-1, 2.5, True, "many"])
 def test_bad_restarts_are_refused(value):
     with pytest.raises(ProblemError, match=r"monte_carlo.restarts must be a whole number >= 0"):

@@ -225,6 +225,8 @@ class CalibrationResult:
                 tol = (format_quantity(mc["tolerance"], free_units.pop()) if len(free_units) == 1
                        else f"{mc['tolerance']:g} in SI units")
                 s += f", near truth (±{tol}) {mc['near_truth_rate']:.2f}"
+            if mc.get("restarted"):
+                s += f"; {mc['restarted']} solved again from more starts (implausible χ² after the first)"
             lines.append(s)
         return "\n".join(lines)
 
