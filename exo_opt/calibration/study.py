@@ -58,6 +58,16 @@ def _spread(problem: CalibrationProblem, spread) -> np.ndarray:
     return np.full(p.n_free, s[0]) if s.size == 1 else s
 
 
+def _perturbed_solves(problem: CalibrationProblem, center: np.ndarray, spread: np.ndarray, rng, n: int,
+                      rows, prior_mean=None, identifiability: bool = True):
+    """Solves from ``n`` starts center + spread·N(0, I) [SI, free components], clipped to
+    the bounds, drawn and solved one at a time (a caller may stop early)."""
+    p = problem.params
+    for _ in range(n):
+        start = p.clip(np.asarray(center, dtype=float) + spread * rng.standard_normal(p.n_free))
+        yield problem.solve(start, rows, prior_mean, identifiability=identifiability)
+
+
 def _task(args) -> dict:
     problem, start, rows, prior_mean, validate, restarts = args
     pb = cached(problem.token, lambda: problem)
@@ -72,14 +82,11 @@ def _task(args) -> dict:
             # starts around the same guess, the same objective (data, rows, prior mean)
             restarted = True
             n, spread, seed = restarts
-            rng = np.random.default_rng(seed)
-            p = pb.params
-            for _ in range(n):
-                alt = pb.solve(p.clip(np.asarray(start, float) + spread * rng.standard_normal(p.n_free)), rows,
-                               prior_mean, identifiability=False)
+            for alt in _perturbed_solves(pb, start, spread, np.random.default_rng(seed), n, rows, prior_mean,
+                                         identifiability=False):
                 if alt.success and alt.cost < sol.cost:
                     sol = alt
-                    if not fq.implausible_cost(sol.cost, m, p.n_free):
+                    if not fq.implausible_cost(sol.cost, m, pb.params.n_free):
                         break
     out = {"theta": sol.theta[pb.params.free], "success": sol.success, "iterations": sol.iterations,
            "time_s": sol.time_s, "cost": sol.cost, "restarted": restarted}
@@ -133,9 +140,7 @@ def calibrate(problem: CalibrationProblem, seed: int = 0, starts: int = 1,
     best = problem.solve(None, rows)
     p = problem.params
     spread = _spread(problem, None)
-    for _ in range(max(starts, 1) - 1):
-        start = p.clip(p.nominal[p.free] + spread * rng.standard_normal(p.n_free))
-        sol = problem.solve(start, rows)
+    for sol in _perturbed_solves(problem, p.nominal[p.free], spread, rng, max(starts, 1) - 1, rows):
         if sol.success and (not best.success or sol.cost < best.cost):
             best = sol
     checks, rescue = _goodness_of_fit(problem, best, rows, spread, seed)
@@ -174,8 +179,7 @@ def _goodness_of_fit(problem: CalibrationProblem, best, rows, spread, seed: int)
     rng = np.random.default_rng([seed, 1931])
     first = [c.name for c in fq.failed(checks)] or ["implausible_chi2"]
     kept, kept_chi2 = best, fq.weighted_chi2(problem, best.theta, rows)[0]
-    for _ in range(fq.MULTISTART):
-        sol = problem.solve(p.clip(p.nominal[p.free] + spread * rng.standard_normal(p.n_free)), rows)
+    for sol in _perturbed_solves(problem, p.nominal[p.free], spread, rng, fq.MULTISTART, rows):
         if sol.success:
             chi2 = fq.weighted_chi2(problem, sol.theta, rows)[0]
             if chi2 < kept_chi2:

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from exo_opt import effects as fx
-from exo_opt.diagnosis.fitting import Fit, Fitter, intervals_95
+from exo_opt.diagnosis.fitting import Fit, Fitter, intervals_95, prior_terms
 from exo_opt.diagnosis.plant import Plant, canonical
 
 
@@ -120,15 +120,6 @@ def competitor_sets(accepted: list[str], testable: list[str], max_effects: int,
     return out
 
 
-def _prior(plant: Plant, names: list[str]):
-    """θ components of an effect set with their priors: (defaults, finite-prior mask, prior σ
-    (1 where none), prior weights 1/σ (0 where none), prior means) [SI]."""
-    defaults = plant.parameter_defaults([fx.create(n) for n in names])
-    finite = np.array([np.isfinite(d.std) and d.std > 0 for d in defaults])
-    std = np.array([d.std if f else 1.0 for d, f in zip(defaults, finite)])
-    return defaults, finite, std, np.where(finite, 1.0 / std, 0.0), np.array([d.nominal for d in defaults])
-
-
 POLISH_SETTLE = 0.5
 """The polish stops after a full Gauss–Newton step that lowered ½χ² by at most this much,
 within 10 % of its prediction (the next step would gain a few hundredths of χ², far below
@@ -152,7 +143,7 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
 
     if not fit.theta:
         return fit
-    defaults, finite, std, w_prior, prior0 = _prior(plant, fit.names)
+    defaults, finite, std, w_prior, prior0 = prior_terms(plant, fit.names)
     keys = [d.name for d in defaults]
     lo = np.array([d.lower for d in defaults], dtype=float)
     hi = np.array([d.upper for d in defaults], dtype=float)
@@ -210,7 +201,7 @@ def polish_could_matter(plant: Plant, fitter: Fitter, best: Fit, fit: Fit, margi
     + delay, χ² 6.0·10⁶ against 4.1·10⁴), hence the factor 100."""
     if not fit.theta or fit.chi2 <= best.chi2:
         return True
-    defaults, _, _, w_prior, prior0 = _prior(plant, fit.names)
+    defaults, _, _, w_prior, prior0 = prior_terms(plant, fit.names)
     x = np.array([fit.theta[d.name] for d in defaults])
     w2 = w_prior ** 2
     S, JtJ, _ = fitter.scores(fit)

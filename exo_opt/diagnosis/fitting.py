@@ -151,7 +151,15 @@ SHARED_MODELS = 64
 WINDOW_MOVES = 8
 """Times a solve may move to another fitting window before it is taken where it stopped
 (:meth:`Fitter._solve_in_windows`; a delay crosses the 30 ms range in 5 moves of 3 samples)."""
-"""Built effect models (templates and set-up engine problems) a plant keeps at most."""
+
+
+def prior_terms(plant: Plant, names: list[str]):
+    """θ components of an effect set with their priors: (defaults, finite-prior mask, prior σ
+    (1 where none), prior weights 1/σ (0 where none), prior means) [SI]."""
+    defaults = plant.parameter_defaults([fx.create(n) for n in canonical(names)])
+    finite = np.array([np.isfinite(d.std) and d.std > 0 for d in defaults])
+    std = np.array([d.std if f else 1.0 for d, f in zip(defaults, finite)])
+    return defaults, finite, std, np.where(finite, 1.0 / std, 0.0), np.array([d.nominal for d in defaults])
 
 
 def with_values(names: list[str], param_names: list[str], theta: np.ndarray) -> list[fx.Effect]:
@@ -454,7 +462,7 @@ class Fitter:
         and (once a fitter has set it up) the engine problem, reused by every recording of
         that shape (:meth:`~exo_opt.diagnosis.plant.Plant.smooth_template`)."""
         store = self.plant.__dict__.setdefault("_shared_models", {})
-        dt = float(np.median(np.diff(self.rec.t)))
+        dt = self.dt
         S = self.settings
         skey = (key, cp.inputs.shape, round(dt, 12), self.plant.template_key(), S.solver, S.tol, S.max_iter, S.hessian)
         if skey not in store:
@@ -577,13 +585,13 @@ class Fitter:
         if len({w for _, w in sols}) == 1:  # one copy: the lower MAP cost on it wins
             sol = min(sols, key=lambda x: x[0].cost)[0]
         else:  # costs on different rows do not compare: the exact full-rate MAP objective decides
-            best = None
+            best = np.inf
             for s, _ in sols:
                 th = {k: float(s.theta[p.names.index(k)]) for k in act}
                 e = self.evaluate(names, th)
                 obj = e.chi2 + self._prior_chi2(names, th)
-                if best is None or obj < best[0]:
-                    best, sol, f = (obj,), s, e
+                if obj < best:
+                    best, sol, f = obj, s, e
         theta = {k: float(sol.theta[p.names.index(k)]) for k in act}
         if not evaluate:
             return Fit(names, theta, {}, {}, {}, np.nan, 0, np.nan, len(act), sol.success, sol.iterations, sol.time_s)
@@ -618,11 +626,9 @@ class Fitter:
 
     def _prior_chi2(self, names, theta: dict[str, float]) -> float:
         """Σ ((θ − μ)/σ_prior)² over the components of a set with a finite prior."""
-        out = 0.0
-        for d in self.plant.parameter_defaults([fx.create(n) for n in canonical(names)]):
-            if np.isfinite(d.std) and d.std > 0 and d.name in theta:
-                out += ((theta[d.name] - d.nominal) / d.std) ** 2
-        return float(out)
+        defaults, _, _, w, mu = prior_terms(self.plant, names)
+        x = np.array([theta.get(d.name, d.nominal) for d in defaults])
+        return float(np.sum((w * (x - mu)) ** 2))
 
     def _weighted_jacobian(self, names, theta: np.ndarray) -> np.ndarray:
         """Jacobian of the weighted fitting residuals w(ŷ − y)/σ (channel-major rows): the

@@ -118,8 +118,7 @@ class Plant:
     def __getstate__(self):
         state = dict(self.__dict__)
         state.pop("_shared_models", None)  # built effect models stay in their process
-        state.pop("_motor_angles", None)
-        state.pop("_turning_points", None)
+        state.pop("_recording_memo", None)
         return state
 
     def fitting_rows(self, rec: Recording, decimate: int, effects: list[fx.Effect]) -> np.ndarray:
@@ -274,14 +273,23 @@ class SEAPlant(Plant):
         phi = rec[self.columns["phi"]]
         if not self.dequantize:
             return phi
-        memo = self.__dict__.setdefault("_motor_angles", {})
-        key = id(rec)
-        if key not in memo or memo[key][0] is not rec or memo[key][1] is not phi:
+        m = self._memo(rec)
+        if "angle" not in m:
+            step = quantization_step(phi)
+            m["angle"] = phi if step is None else dequantize(phi, rec.t, step)
+        return m["angle"]
+
+    def _memo(self, rec) -> dict:
+        """What the plant derives from one recording (motor angle, turning points, sample
+        period), kept while the recording and its motor-angle column are the same objects."""
+        memo = self.__dict__.setdefault("_recording_memo", {})
+        phi = rec[self.columns["phi"]]
+        entry = memo.get(id(rec))
+        if entry is None or entry[0] is not rec or entry[1] is not phi:
             if len(memo) > 8:
                 memo.clear()
-            step = quantization_step(phi)
-            memo[key] = (rec, phi, phi if step is None else dequantize(phi, rec.t, step))
-        return memo[key][2]
+            entry = memo[id(rec)] = (rec, phi, {})
+        return entry[2]
 
     def smooth_inputs(self, rec, effects, rows, window=None):
         """φ at the fitting rows, or its lag matrix with a delay (:meth:`~exo_opt.actuators.simulation.SEAJointModel.smooth_inputs`;
@@ -311,7 +319,7 @@ class SEAPlant(Plant):
         the delay T_d in ``values``: centred, k₀ = clip(round(T_d/dt) − ⌊W/2⌋, 0, J − W)
         (J = ⌈max_delay/dt⌉). A fit solved in window ``current`` stays there when T_d is at
         least half a sample inside each edge that is not the end of the range (beyond an edge
-        the window's interpolation is constant, so a fit stopped there moves on)."""
+        the window's lags are extrapolated, so a fit that reached one moves on)."""
         from exo_opt.effects.time_delay import TimeDelay
 
         if not self._windowed(effects, dt):
@@ -330,13 +338,10 @@ class SEAPlant(Plant):
         """(turning points of :meth:`motor_angle`, sample period [s]) of a recording, memoized."""
         from exo_opt.signals.play import turning_points
 
-        memo = self.__dict__.setdefault("_turning_points", {})
-        phi = self.motor_angle(rec)
-        if id(rec) not in memo or memo[id(rec)][0] is not phi:
-            if len(memo) > 8:
-                memo.clear()
-            memo[id(rec)] = (phi, turning_points(phi), float(np.median(np.diff(rec.t))))
-        return memo[id(rec)][1], memo[id(rec)][2]
+        m = self._memo(rec)
+        if "turning" not in m:
+            m["turning"] = (turning_points(self.motor_angle(rec)), float(np.median(np.diff(rec.t))))
+        return m["turning"]
 
     def window_rows_bound(self, rec, decimate, effects):
         """Uniform rows plus W + 2 rows per turning point of φ (:func:`~exo_opt.signals.play.memory_rows`)."""

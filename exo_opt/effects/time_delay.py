@@ -56,8 +56,13 @@ class TimeDelay(Effect):
         W = int(width)
         s = delay / dt
         k = ca.if_else(s < 0, 0, ca.if_else(s > W - 1, W - 1, ca.floor(s)))
-        frac = s - k
-        return [(1 - frac) * (k == j) + (frac * (k == j - 1) if j > 0 else 0) for j in range(W + 2)]
+        return TimeDelay._hat(k, s - k, W + 2)
+
+    @staticmethod
+    def _hat(k, frac, n: int) -> list:
+        """w_j = (1 − φ)[k = j] + φ[k = j − 1], j = 0..n−1: linear interpolation between lags k
+        and k + 1 at fraction φ (CasADi symbols allowed)."""
+        return [(1 - frac) * (k == j) + (frac * (k == j - 1) if j > 0 else 0) for j in range(n)]
 
     @staticmethod
     def lag_weights(delay, dt: float, max_delay: float) -> list:
@@ -73,8 +78,7 @@ class TimeDelay(Effect):
         s = delay / dt
         s = ca.if_else(s < 0, 0, ca.if_else(s > J, J, s))  # the branch taken at a tie keeps ds/dT_d
         k = ca.floor(s)
-        frac = s - k
-        return [(1 - frac) * (k == j) + (frac * (k == j - 1) if j > 0 else 0) for j in range(n_lags)]
+        return TimeDelay._hat(k, s - k, n_lags)
 
     @staticmethod
     def lag_matrix(x: np.ndarray, rows: np.ndarray, n_lags: int, first: int = 0) -> np.ndarray:
