@@ -25,10 +25,9 @@ cause, so :func:`multistart` tries more starting guesses and keeps the best succ
 solve by weighted fit χ²; the checks are then repeated on it. The same restarts are tried
 when the fit's χ² is implausible under its own noise model (:func:`implausible`: above the
 1 − 10⁻⁴ quantile of χ²(ν)) even if it passes the ``chi2`` check's model-error allowance: a
-converged solve from a ruler guess can stop in a local minimum with χ²/ν of 2–30 (measured
-on the finger's Yun protocol, 50 samples: 7 of 60 Monte Carlo runs, each 2× to 4000× the
-cost of the same data solved from the truth), which no model error of the synthetic
-problem explains. A model that misses an effect keeps its χ², and the restarts find no
+converged solve from a ruler guess can stop in a local minimum whose χ² no model error of
+the synthetic problem explains (the finger's Yun protocol, 50 samples: 7 of 60 Monte Carlo
+runs, docs/calibration.md). A model that misses an effect keeps its χ², and the restarts find no
 better solve.
 """
 
