@@ -178,3 +178,33 @@ def test_study_example_runs_on_clean_recordings():
     spec.loader.exec_module(mod)
     out = mod.run_clean(2, duration=8.0)
     assert out["n"] == 2 and out["false"] == 0 and 0.7 < out["upper95"] < 0.8  # (1 − 0.05^(1/2))
+
+
+def test_a_competitor_with_an_idle_effect_is_not_an_equal_explanation(plant, sim):
+    # backlash alone, recorded by the simulator; backlash + a q offset of σ_q·√(2/N) (it moves
+    # the predictions by S ≈ 2) explains it as well in χ² and predictions, but the offset does
+    # nothing: switching it off moves them by far less than the activity threshold, so the set
+    # fails only "effect without influence". A set that fails the likelihood test first is
+    # not simulated once more per effect (activity left empty).
+    from exo_opt.diagnosis.competitors import assess
+    from exo_opt.diagnosis.fitting import Fitter
+    from exo_opt.diagnosis.search import noise_floor
+
+    case = hidden_case(sim, [fx.create("backlash", c_r=2 * DEG, c_l=-2.5 * DEG)], bench_excitation(16.0), 16.0,
+                       seed=6)
+    rec = Recording(case.recording.columns)
+    sig = noise_floor(plant, rec)
+    f = Fitter(plant, rec, sig, FitSettings(fit_samples=1000))
+    best = f.fit(["backlash"], {}, also_from=["backlash"])
+    tiny = sim.noise.q * np.sqrt(2.0 / len(rec))
+    idle = f.evaluate(["backlash", "sensor_offset"], {**best.theta, "sensor_offset.offset": tiny})
+    a = assess(plant, f, best, idle, sig, 10.0, 1.3, 100.0)
+    assert a.failed == ["effect without influence: sensor_offset"] and not a.equal
+    assert 0.5 < a.activity["sensor_offset"] < 10.0 and a.activity["backlash"] > 1e3
+    assert a.separation == pytest.approx(a.activity["sensor_offset"], rel=1e-9)  # the same two predictions
+    own = assess(plant, f, best, best, sig, 10.0, 1.3, 100.0)
+    assert own.equal and own.activity["backlash"] > 100.0
+    nothing = f.fit([], {})
+    worse = assess(plant, f, best, f.fit(["sensor_offset"], {}), sig, 10.0, 1.3, 100.0)
+    assert "likelihood differs by more than the margin" in worse.failed and worse.activity == {}
+    assert nothing.chi2 > best.chi2

@@ -205,3 +205,37 @@ def test_the_doctor_answers_the_same_with_delay_windows_at_the_end_of_the_range(
     assert a.final.theta["time_delay.delay"] == pytest.approx(0.027, abs=3 * a.final.se["time_delay.delay"])
     assert a.final.theta["time_delay.delay"] == pytest.approx(b.final.theta["time_delay.delay"], rel=1e-6)
     assert a.final.chi2 == pytest.approx(b.final.chi2, rel=1e-6)
+
+
+def test_gradient_terms_equal_the_sums_of_the_full_rate_scores(plant, sim):
+    # Fitter.gradient (the interpolation's transpose and its tridiagonal Gram matrix) against
+    # Fitter.scores (the Jacobian interpolated to every sample, then summed): two
+    # constructions of Σ_t s_t and JᵀJ; a wrong weight or segment shows far above rounding
+    effs = [fx.create("backlash", c_r=2 * DEG, c_l=-2.5 * DEG), fx.create("time_delay", delay=0.006)]
+    rec = Recording(hidden_case(sim, effs, bench_excitation(16.0), 16.0, seed=5).recording.columns)
+    for names in (["backlash"], ["time_delay", "backlash"], ["time_delay", "backlash", "coulomb_friction"]):
+        f = Fitter(plant, rec, noise_floor(plant, rec), FitSettings(fit_samples=1000))
+        fit = f.fit(names, {}, also_from=names[:1])
+        g, JtJ = f.gradient(fit)
+        assert not f._scores  # nothing N × p was built
+        S, JtJ_s, _ = f.scores(fit)
+        np.testing.assert_allclose(g, S.sum(axis=0), rtol=1e-9, atol=1e-9 * np.max(np.abs(S.sum(axis=0))))
+        np.testing.assert_allclose(JtJ, JtJ_s, rtol=1e-9, atol=1e-12 * np.max(np.abs(JtJ_s)))
+        assert np.all(np.abs(g) > 0) and np.all(np.diag(JtJ) > 0)
+
+
+def test_interpolation_transpose_is_the_adjoint_of_np_interp():
+    # <M v, r> = <v, Mᵀ r> for random v, r, with rows that start after 0 and end before n
+    # (np.interp holds the ends) and the Gram matrix (Mv)ᵀ(Mw)
+    from exo_opt.diagnosis.fitting import FittingCopy
+
+    rng = np.random.default_rng(3)
+    n = 500
+    rows = np.unique(np.concatenate([[7, 480], rng.choice(np.arange(8, 480), 60, replace=False)]))
+    cp = FittingCopy(rows, np.ones(rows.size), np.ones(rows.size, dtype=bool), None)
+    t = np.arange(n, dtype=float)
+    V = rng.standard_normal((rows.size, 3))
+    MV = np.column_stack([np.interp(t, rows, V[:, k]) for k in range(3)])
+    r = rng.standard_normal(n)
+    np.testing.assert_allclose(V.T @ cp.interpolate_transposed(r), MV.T @ r, rtol=1e-12)
+    np.testing.assert_allclose(cp.interpolated_gram(V, n), MV.T @ MV, rtol=1e-12)

@@ -298,14 +298,18 @@ class SEAJointModel:
         top = max_delay or max(e.parameters[0].upper for e in timing)
         return cls.lag_matrix(phi, sel, cls.lag_count(dt, top))
 
-    def smooth_template(self, effects: list[Effect], dt: float, shape: tuple[int, int], **kw) -> ca.Function:
-        """CasADi SX Function (θ, U) -> (q, τ) of :meth:`smooth_build` with the input matrix U
+    def smooth_template(self, effects: list[Effect], dt: float, shape: tuple[int, int], symbol: str = "SX",
+                        **kw) -> ca.Function:
+        """CasADi Function (θ, U) -> (q, τ) of :meth:`smooth_build` with the input matrix U
         (``shape``, as :meth:`smooth_inputs` makes it for samples every dt [s]) a symbol: the
         same function serves every recording whose inputs have that shape (the data are its
-        arguments, not constants of the graph)."""
+        arguments, not constants of the graph). ``symbol`` "SX": every operation expanded (the
+        fastest for CasADi's virtual machine); "MX": the scans and maps kept as loops (compact
+        generated C)."""
         build = self.smooth_build(effects, dt, **kw)
-        theta = ca.SX.sym("theta", int(sum(len(e.parameters) for e in effects)))
-        U = ca.SX.sym("U", int(shape[0]), int(shape[1]))
+        S = ca.MX if symbol == "MX" else ca.SX
+        theta = S.sym("theta", int(sum(len(e.parameters) for e in effects)))
+        U = S.sym("U", int(shape[0]), int(shape[1]))
         Y = build(theta, U)
         return ca.Function("sea_predict_u", [theta, U], [Y[0, :].T, Y[1, :].T], ["theta", "U"], ["q", "tau"])
 

@@ -7,9 +7,11 @@ on mixed hidden-effect recordings).
   SciPy ``least_squares`` (finite differences on the exact simulator), chosen by BIC; the
   doctor must be ≥ 2× faster with the same answer (it does more: out-of-sample acceptance,
   backward pass, ambiguity and competitor fits). The doctor's effect models are built once
-  per plant and reused across recordings: the case builds them on another recording of the
-  protocol (seed 18, untimed, its time with set-up reported as ``first_recording_s``), and
-  times the diagnosis of the bench recording with them.
+  per plant and reused across recordings, generated as C (``FitSettings(compile=True)``;
+  compiled once per effect set and cached on disk): the case builds them on another
+  recording of the protocol (seed 18, untimed, its time with set-up reported as
+  ``first_recording_s``, with ``effect_models_compiled_now`` of them compiled then rather
+  than found in the cache), and times the diagnosis of the bench recording with them.
 * ``diagnosis_false_positive_rate``: clean recordings over many seeds (100; bench protocol
   of 20, 30 and 40 s), fraction with any named effect; baseline: a residual-whiteness detector (Ljung–Box p < 0.05 on the nominal
   residual, MATLAB ``resid`` style), which only says "something is wrong".
@@ -84,7 +86,7 @@ def exhaustive_baseline(plant, rec, names=VOCABULARY, max_nfev: int = 60) -> lis
 
 def _case_20k():
     from exo_opt import effects as fx
-    from exo_opt.diagnosis import DiagnosisSettings, diagnose
+    from exo_opt.diagnosis import DiagnosisSettings, FitSettings, diagnose
     from exo_opt.diagnosis.cases import hidden_case
     from exo_opt.actuators.simulation import Simulator
 
@@ -94,19 +96,25 @@ def _case_20k():
     effs = [fx.create("backlash", c_r=np.radians(3.2), c_l=np.radians(-3.8)), fx.create("time_delay", delay=0.008)]
     case = hidden_case(Simulator(plant.model), effs, duration=40.0, seed=17)
     info = {"samples": len(case.recording), "hidden": sorted(case.truth)}
-    # the plant's effect models are built once and reused across recordings: they are built
-    # here on another recording of the protocol (other noise, seed 18), and the timed runs
-    # diagnose the bench recording with them; the first diagnosis, set-up included, is reported
+    # the plant's effect models are built once and reused across recordings, generated as C
+    # (FitSettings.compile; compiled libraries are cached on disk): they are built here on
+    # another recording of the protocol (other noise, seed 18), and the timed runs diagnose
+    # the bench recording with them; the first diagnosis, set-up included, is reported
+    settings = DiagnosisSettings(fit=FitSettings(compile=True))
     other = hidden_case(Simulator(plant.model), effs, duration=40.0, seed=18)
     t0 = time.perf_counter()
-    first = diagnose(plant, other.recording, settings=DiagnosisSettings())
+    first = diagnose(plant, other.recording, settings=settings)
     info["first_recording_s"] = round(time.perf_counter() - t0, 3)
     info["first_recording_setup_s"] = round(first.timings["setup_s"], 3)
+    built = [m["problem"] for m in plant.__dict__.get("_shared_models", {}).values() if m["problem"] is not None]
+    info["effect_models"] = len(built)
+    info["effect_models_compiled"] = sum(bool(p.compiled) for p in built)
+    info["effect_models_compiled_now"] = sum(bool(p.compiled_now) for p in built)  # the rest came from the cache
 
     def run_exo():
         from exo_opt.bench import OPTIONS
 
-        d = diagnose(plant, case.recording, settings=DiagnosisSettings(), progress=OPTIONS["progress"])
+        d = diagnose(plant, case.recording, settings=settings, progress=OPTIONS["progress"])
         info["named"] = d.effect_names
         info["verdict"] = d.verdict
         info["per_stage_s"] = {k: round(v, 3) for k, v in d.timings.items()}

@@ -29,7 +29,8 @@ equally** when all of these hold (noise-floor units σ_c per channel, N samples)
 * every effect of A does something: switching it off in A (the others kept) moves A's
   predictions by S > ``activity_chi2`` (the ``testable_chi2`` of the workflow, 100: what
   a large effect must cause to be testable at all). A set with an effect fitted near "off"
-  is not a different explanation.
+  is not a different explanation. (Checked for a set that passes the three tests above;
+  for one that fails them ``activity`` stays empty.)
 
 Every equal set is an *alternative*; B itself is one. The most parsimonious alternative
 (fewest effects, then fewest parameters, then the lowest BIC) is the one reported in
@@ -43,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from exo_opt import effects as fx
-from exo_opt.diagnosis.fitting import Fit, Fitter, intervals_95, prior_terms
+from exo_opt.diagnosis.fitting import Deferred, Fit, Fitter, intervals_95, prior_terms
 from exo_opt.diagnosis.plant import Plant, canonical
 
 
@@ -60,7 +61,7 @@ class Alternative:
 
     fit: the exact full-rate fit; delta_loglik: n_eff log(χ²/χ²_B) against the accepted set;
     separation: S against the accepted set's predictions [χ² units]; activity: S of switching
-    each effect off in this set [χ² units]; equal: explains the recording equally (module
+    each effect off in this set [χ² units] (empty when the set failed another test); equal: explains the recording equally (module
     docstring)."""
 
     fit: Fit
@@ -180,9 +181,10 @@ def polish(plant: Plant, fitter: Fitter, fit: Fit, max_iter: int = 20) -> Fit:
     new = fitter.evaluate(fit.names, dict(zip(keys, np.clip(z * scale, lo, hi))))
     if new.chi2 >= fit.chi2:
         return fit
-    # the reported θ is the polished one: its errors and 95 % intervals are taken there
-    new.se = fitter.standard_errors(new)
-    new.intervals = intervals_95(new.theta, new.se)
+    # the reported θ is the polished one: its errors and 95 % intervals are taken there (when
+    # first read: a competitor that is set aside is compared by χ² only)
+    new.se = Deferred(lambda: fitter.standard_errors(new))
+    new.intervals = Deferred(lambda: intervals_95(new.theta, new.se))
     new.success, new.iterations, new.time_s = fit.success, fit.iterations, fit.time_s
     return new
 
@@ -204,8 +206,8 @@ def polish_could_matter(plant: Plant, fitter: Fitter, best: Fit, fit: Fit, margi
     defaults, _, _, w_prior, prior0 = prior_terms(plant, fit.names)
     x = np.array([fit.theta[d.name] for d in defaults])
     w2 = w_prior ** 2
-    S, JtJ, _ = fitter.scores(fit)
-    g = S.sum(axis=0) - w2 * (x - prior0)
+    g, JtJ = fitter.gradient(fit)
+    g = g - w2 * (x - prior0)
     H = JtJ + np.diag(w2)
     scale = np.sqrt(np.maximum(np.diag(H), 1e-300))
     step = np.linalg.lstsq(H / np.outer(scale, scale), g / scale, rcond=1e-12)[0] / scale
@@ -236,7 +238,6 @@ def assess(plant: Plant, fitter: Fitter, best: Fit, other: Fit, sigma: dict, mar
     dll = float(ne * np.log(max(other.chi2, 1e-300) / max(best.chi2, 1e-300)))
     dbic = other.bic(ne) - best.bic(ne)
     sep = separation_chi2(best.residuals, other.residuals, sigma, plant.channels, ratio)
-    act = _activity(plant, fitter, other, sigma, ratio) if other.names else {}
     rms = {c: v / sigma[c] for c, v in other.rms().items()}
     failed = []
     if any(v > explained_ratio for v in rms.values()):
@@ -245,6 +246,8 @@ def assess(plant: Plant, fitter: Fitter, best: Fit, other: Fit, sigma: dict, mar
         failed.append("likelihood differs by more than the margin")
     if sep > margin:
         failed.append("predictions differ by more than the noise")
+    # the activity check (one simulation per effect) decides only for a set that passes the others
+    act = _activity(plant, fitter, other, sigma, ratio) if other.names and not failed else {}
     idle = [e for e, v in act.items() if v <= max(margin, activity_chi2)]
     if idle:
         failed.append("effect without influence: " + ", ".join(idle))

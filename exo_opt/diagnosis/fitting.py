@@ -94,6 +94,8 @@ class EffectModel(MeasurementModel):
     def __init__(self, plant: Plant, names: list[str], rec: Recording, rows: np.ndarray,
                  weights: np.ndarray | None = None, template: ca.Function | None = None,
                  inputs: np.ndarray | None = None):
+        if template is not None and not template.is_a("SXFunction"):
+            self.symbol = "MX"  # the scans kept (FitSettings.compile: the engine generates C)
         self.plant = plant
         self.names = canonical(names)
         self.effects = [fx.create(n) for n in self.names]
@@ -127,7 +129,7 @@ class EffectModel(MeasurementModel):
         """∂(w ŷ)/∂θ of the smooth chain at the fitting rows (quadrature weights w), rows
         channel-major (c, k)."""
         if self._jac is None:
-            th = ca.SX.sym("theta", self._f.size1_in(0))
+            th = (ca.MX if self.symbol == "MX" else ca.SX).sym("theta", self._f.size1_in(0))
             Y, _ = self.symbolic(th, None, None, None)
             self._jac = ca.Function("dydtheta", [th], [ca.jacobian(ca.vec(Y[:, : self.rows.size].T), th)])
         return np.array(self._jac(theta))
@@ -289,7 +291,11 @@ class FitSettings:
     exact Jacobian, :class:`~exo_opt.calibration.SolverSettings` ``method``; nothing to set up
     beyond that function; it stops at a relative cost or step change of :data:`LM_TOL`) or
     "ipopt" (the NLP, with ``tol``; set-up ≈ 1 s for a 2000-row series with a delay);
-    max_iter applies to either."""
+    max_iter applies to either; compile: with ``lm`` and a plant with a smooth template, the
+    effect models' residual, Jacobian and Gauss–Newton terms are generated as C and compiled
+    (1–2 s per effect set and fitting-copy shape the first time, then cached on disk under
+    ``$EXO_OPT_CACHE`` for every later process; 2–5× faster evaluations; the same numbers to
+    rounding): worth it for many recordings of one protocol. Without a C compiler it is off."""
 
     fit_samples: int = 1000
     tol: float = 1e-7
@@ -299,10 +305,13 @@ class FitSettings:
     covariance: str = "sandwich"
     bandwidth: int | None = None
     solver: str = "lm"
+    compile: bool = False
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
             raise UnknownName("fit solver", str(self.solver), SOLVERS, where="fit settings")
+        if not isinstance(self.compile, bool):
+            raise InvalidValue(f"fit settings: compile must be true or false, got {self.compile!r}")
         if self.covariance not in COVARIANCES:
             raise UnknownName("covariance", str(self.covariance), COVARIANCES, where="fit settings")
         if self.bandwidth is not None and (isinstance(self.bandwidth, bool) or not isinstance(self.bandwidth, int)
@@ -330,6 +339,43 @@ class FittingCopy:
     def select(self, train: np.ndarray | None) -> np.ndarray | None:
         """Indices of this copy's rows inside a full-rate boolean mask (None: all)."""
         return None if train is None else np.flatnonzero(np.asarray(train, dtype=bool)[self.rows])
+
+    def interpolation(self, n: int) -> tuple:
+        """The linear interpolation M (n × rows) from this copy's rows to the full-rate samples
+        0 … n−1 (``np.interp``'s, ends held), as (segment start i_t, weight λ_t, diagonal and
+        first off-diagonal of the tridiagonal MᵀM): sample t is (1 − λ_t)·v[i_t] + λ_t·v[i_t + 1].
+        Built once per copy."""
+        memo = self.__dict__.setdefault("_interp", {})
+        if n not in memo:
+            rows = np.asarray(self.rows, dtype=float)
+            m = max(rows.size, 1)
+            t = np.arange(n, dtype=float)
+            if rows.size < 2:
+                i, lam = np.zeros(n, dtype=int), np.zeros(n)
+            else:
+                i = np.clip(np.searchsorted(rows, t, side="right") - 1, 0, rows.size - 2)
+                lam = np.clip((t - rows[i]) / (rows[i + 1] - rows[i]), 0.0, 1.0)
+            j = np.minimum(i + 1, m - 1)
+            diag = np.bincount(i, (1 - lam) ** 2, minlength=m) + np.bincount(j, lam ** 2, minlength=m)
+            off = np.bincount(i, (1 - lam) * lam, minlength=m)[: m - 1]
+            memo[n] = (i, lam, diag, off)
+        return memo[n]
+
+    def interpolate_transposed(self, r: np.ndarray) -> np.ndarray:
+        """Mᵀ r for a full-rate vector r (:meth:`interpolation`)."""
+        i, lam, _, _ = self.interpolation(r.size)
+        m = max(self.rows.size, 1)
+        return (np.bincount(i, (1 - lam) * r, minlength=m)
+                + np.bincount(np.minimum(i + 1, m - 1), lam * r, minlength=m))
+
+    def interpolated_gram(self, J: np.ndarray, n: int) -> np.ndarray:
+        """(MJ)ᵀ(MJ) = Jᵀ MᵀM J for J (rows × p) given on this copy's rows, M to n samples."""
+        _, _, diag, off = self.interpolation(n)
+        G = (J * diag[:, None]).T @ J
+        if J.shape[0] > 1:
+            C = (J[:-1] * off[:, None]).T @ J[1:]
+            G = G + C + C.T
+        return G
 
 
 class Fitter:
@@ -464,16 +510,24 @@ class Fitter:
         store = self.plant.__dict__.setdefault("_shared_models", {})
         dt = self.dt
         S = self.settings
-        skey = (key, cp.inputs.shape, round(dt, 12), self.plant.template_key(), S.solver, S.tol, S.max_iter, S.hessian)
+        symbol = "MX" if self._compiled() else "SX"
+        skey = (key, cp.inputs.shape, round(dt, 12), self.plant.template_key(), S.solver, S.tol, S.max_iter, S.hessian,
+                symbol)
         if skey not in store:
             if len(store) >= SHARED_MODELS:
                 store.pop(next(iter(store)))
             t0 = time.perf_counter()
             template = self.plant.smooth_template([fx.create(n) for n in key], dt,
-                                                  (cp.inputs.shape[0] - 1, cp.inputs.shape[1]))
+                                                  (cp.inputs.shape[0] - 1, cp.inputs.shape[1]), symbol=symbol)
             store[skey] = {"template": template, "problem": None}
             self.setup_time += time.perf_counter() - t0
         return store[skey]
+
+    def _compiled(self) -> bool:
+        """Whether the effect models are generated as C (``FitSettings.compile``, ``lm``, a C compiler)."""
+        from exo_opt.calibration.problem import lm_compilable
+
+        return bool(self.settings.compile and self.settings.solver == "lm" and lm_compilable())
 
     # ------------------------------------------------------------ per effect set
     def _check(self, names) -> tuple:
@@ -712,6 +766,28 @@ class Fitter:
             self._scores.clear()
         self._scores[key] = (S, JtJ, L)
         return self._scores[key]
+
+    def gradient(self, f: Fit) -> tuple[np.ndarray, np.ndarray]:
+        """(Σ_t s_t, JᵀJ) of :meth:`scores` without the N × p contributions: with J_c = M Jw_c
+        (M the copy's interpolation, :meth:`FittingCopy.interpolation`), Σ_t s_t = Σ_c Jw_cᵀ Mᵀ r_c
+        and JᵀJ = Σ_c Jw_cᵀ MᵀM Jw_c (MᵀM tridiagonal) — the same numbers up to rounding, for the steps that
+        need only the gradient (:func:`~exo_opt.diagnosis.competitors.polish_could_matter`)."""
+        m = self.model(f.names, self.window(f.names, f.theta))
+        names = m.parameter_names()
+        th = np.array([f.theta[k] for k in names])
+        key = (tuple(f.names), th.tobytes())
+        if key in self._scores or getattr(self.plant, "scores_at_fitting_rows", False):
+            S, JtJ, _ = self.scores(f)
+            return S.sum(axis=0), JtJ
+        cp = self.copy(f.names, self.window(f.names, th))
+        chans = self.plant.channels
+        Jw = self._weighted_jacobian(f.names, th).reshape(len(chans), cp.n, len(names)) / cp.weights[None, :, None]
+        g = np.zeros(len(names))
+        JtJ = np.zeros((len(names), len(names)))
+        for i, c in enumerate(chans):
+            g += Jw[i].T @ cp.interpolate_transposed(f.residuals[c] / self.sigma[c])
+            JtJ += cp.interpolated_gram(Jw[i], len(self.rec))
+        return g, JtJ
 
     def bandwidth(self, S: np.ndarray) -> int:
         """Bartlett bandwidth L [samples] of the sandwich: ``FitSettings.bandwidth`` if set;

@@ -105,9 +105,11 @@ class Plant:
         constants of :meth:`smooth`, built for each recording."""
         return None
 
-    def smooth_template(self, effects: list[fx.Effect], dt: float, shape: tuple[int, int]) -> ca.Function:
-        """CasADi SX Function (θ, U) -> (ŷ_1, …, ŷ_c): :meth:`smooth` with the input matrix of
-        :meth:`smooth_inputs` (``shape``; samples every dt [s]) as an argument."""
+    def smooth_template(self, effects: list[fx.Effect], dt: float, shape: tuple[int, int],
+                        symbol: str = "SX") -> ca.Function:
+        """CasADi Function (θ, U) -> (ŷ_1, …, ŷ_c): :meth:`smooth` with the input matrix of
+        :meth:`smooth_inputs` (``shape``; samples every dt [s]) as an argument; an SX function,
+        or with ``symbol`` "MX" the same graph with its scans and maps kept (for generated C)."""
         raise NotImplementedError
 
     def template_key(self) -> tuple:
@@ -294,8 +296,13 @@ class SEAPlant(Plant):
     def smooth_inputs(self, rec, effects, rows, window=None):
         """φ at the fitting rows, or its lag matrix with a delay (:meth:`~exo_opt.actuators.simulation.SEAJointModel.smooth_inputs`;
         ``window`` k₀: the lags of the window k₀ … k₀ + ``delay_window``)."""
-        return self.model.smooth_inputs(rec.t, self.motor_angle(rec), list(effects), rows, self.max_delay,
-                                        None if window is None else (window, self.delay_window))
+        timing = tuple(e.name for e in effects if e.stage == "timing")
+        key = ("inputs", timing, np.asarray(rows).tobytes(), window, self.max_delay, self.delay_window)
+        m = self._memo(rec)
+        if key not in m:  # the same for every set with the same delay (or none)
+            m[key] = self.model.smooth_inputs(rec.t, self.motor_angle(rec), list(effects), rows, self.max_delay,
+                                              None if window is None else (window, self.delay_window))
+        return m[key]
 
     def _windowed(self, effects, dt: float) -> bool:
         """Whether a set's delay is fitted in windows (a timing effect, and a window narrower
@@ -305,11 +312,11 @@ class SEAPlant(Plant):
         return (self.delay_window is not None and any(e.stage == "timing" for e in effects)
                 and int(self.delay_window) < TimeDelay.lag_count(dt, self.max_delay) - 2)
 
-    def smooth_template(self, effects, dt, shape):
-        f = self.model.smooth_template(list(effects), dt, shape, eps_phi=self.eps_phi, eps_q=self.eps_q,
-                                       newton_steps=self.newton_steps, max_delay=self.max_delay,
+    def smooth_template(self, effects, dt, shape, symbol="SX"):
+        f = self.model.smooth_template(list(effects), dt, shape, symbol=symbol, eps_phi=self.eps_phi,
+                                       eps_q=self.eps_q, newton_steps=self.newton_steps, max_delay=self.max_delay,
                                        window=int(self.delay_window) if self._windowed(effects, dt) else None)
-        return f if f.is_a("SXFunction") else f.expand()
+        return f if symbol == "MX" or f.is_a("SXFunction") else f.expand()
 
     def template_key(self):
         return (id(self.model), self.eps_phi, self.eps_q, self.newton_steps, self.max_delay, self.delay_window)
@@ -370,10 +377,16 @@ class SEAPlant(Plant):
         from exo_opt.signals.play import memory_rows
 
         turning, dt = self._turning(rec)
-        if window is not None:
-            return memory_rows(self.motor_angle(rec), decimate, int(self.delay_window) + 1, int(window), turning)
-        after = TimeDelay.lag_count(dt, self.max_delay) - 1 if any(e.stage == "timing" for e in effects) else 0
-        return memory_rows(self.motor_angle(rec), decimate, after, turning=turning)
+        timing = any(e.stage == "timing" for e in effects)
+        m = self._memo(rec)
+        key = ("rows", int(decimate), timing, window, self.max_delay, self.delay_window)
+        if key not in m:  # the same for every set with (or every set without) a delay
+            if window is not None:
+                m[key] = memory_rows(self.motor_angle(rec), decimate, int(self.delay_window) + 1, int(window), turning)
+            else:
+                after = TimeDelay.lag_count(dt, self.max_delay) - 1 if timing else 0
+                m[key] = memory_rows(self.motor_angle(rec), decimate, after, turning=turning)
+        return m[key]
 
     @property
     def input_units(self) -> dict[str, str]:

@@ -14,6 +14,7 @@ Compiled libraries are cached by the hash of their source under ``$EXO_OPT_CACHE
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import shutil
 import subprocess
@@ -35,8 +36,14 @@ def cache_dir() -> Path:
 
 
 def find_compiler() -> str | None:
-    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if cc and shutil.which(cc):
+    """The C compiler: ``$CC`` if it is on the PATH, else cc, gcc or clang (None: none)."""
+    return _compiler(os.environ.get("CC"), os.environ.get("PATH"))
+
+
+@functools.lru_cache(maxsize=8)
+def _compiler(cc_env: str | None, path: str | None) -> str | None:
+    for cc in (cc_env, "cc", "gcc", "clang"):
+        if cc and shutil.which(cc, path=path):
             return cc
     return None
 
@@ -94,10 +101,11 @@ def compile_program(source, output: Path, flags: list[str] | None = None) -> Pat
     return output
 
 
-def cached_library(tag: str, sources: list[Path], flags: list[str] | None = None) -> Path:
+def cached_library(tag: str, sources: list[Path], flags: list[str] | None = None, on_build=None) -> Path:
     """Cache folder holding ``lib<tag>.so`` compiled from ``sources`` (copied beside it),
     built once per sources + flags + compiler + architecture and verified by its recorded
-    SHA-256 before every use (:func:`exo_opt.libcache.cached_build`)."""
+    SHA-256 before every use (:func:`exo_opt.libcache.cached_build`); ``on_build()`` is called
+    when it had to be compiled (not found in the cache)."""
     from exo_opt.libcache import cache_key, cached_build
 
     cc = find_compiler()
@@ -107,6 +115,8 @@ def cached_library(tag: str, sources: list[Path], flags: list[str] | None = None
     key = cache_key([Path(s).name.encode() for s in sources] + texts, flags, cc)
 
     def build(folder: Path) -> None:
+        if on_build is not None:
+            on_build()
         for s in sources:
             shutil.copy(s, folder / Path(s).name)
         compile_shared(folder / Path(sources[0]).name, folder / f"lib{tag}.so", flags)
