@@ -41,6 +41,37 @@ def test_cross_correlation_lag_recovers_a_sub_sample_delay():
     assert est.peak > 0.95
 
 
+def test_the_short_lag_correlation_equals_the_fft_one(rng):
+    # up to 256 lags each side the peak comes from direct sums; beyond, from the full FFT
+    # correlation: the same normalized values at the same lags
+    dt = 0.002
+    u = np.cumsum(rng.standard_normal(6000))
+    y = np.roll(u, 7) + 0.3 * rng.standard_normal(6000)
+    short = R.cross_correlation_lag(u, y, dt, max_lag_s=0.1)      # 50 lags: direct
+    long_ = R.cross_correlation_lag(u, y, dt, max_lag_s=0.6)      # 300 lags: FFT
+    m = short.lags_s.size // 2
+    mid = long_.lags_s.size // 2
+    np.testing.assert_allclose(short.xcorr, long_.xcorr[mid - m: mid + m + 1], rtol=1e-9, atol=1e-12)
+    assert short.lag_s == pytest.approx(long_.lag_s, abs=1e-12) and short.lag_s == pytest.approx(7 * dt, abs=dt / 2)
+
+
+def test_binned_mean_equals_the_per_bin_means(rng):
+    # against the plain per-bin loop (masks, np.mean / np.std): the same bins, means, standard
+    # errors; a bin with a single sample (x tied at the top) is left out by both
+    x = np.concatenate([rng.uniform(-1, 1, 997), [5.0, 5.0, 9.0]])
+    r = np.sin(3 * x) + 0.1 * rng.standard_normal(x.size)
+    for bins in (20, 7):
+        c, m, se = R.binned_mean(x, r, bins)
+        edges = np.quantile(x, np.linspace(0, 1, bins + 1))
+        idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
+        ref = [(np.mean(x[idx == b]), np.mean(r[idx == b]), np.std(r[idx == b], ddof=1) / np.sqrt(np.sum(idx == b)))
+               for b in range(bins) if np.sum(idx == b) >= 2]
+        np.testing.assert_allclose(np.column_stack([c, m, se]), np.array(ref), rtol=1e-10, atol=1e-14)
+        assert 1 <= c.size <= bins
+    c, m, se = R.binned_mean(np.array([0.0, 1.0, 2.0]), np.array([1.0, 2.0, 3.0]), 20)
+    assert c.size == 0 and m.size == 0 and se.size == 0  # every bin below 2 samples
+
+
 def test_split_by_sign_finds_a_direction_step(rng):
     v = np.sin(np.linspace(0, 20, 4000))
     r = 0.01 * np.sign(v) + 0.001 * rng.standard_normal(4000)

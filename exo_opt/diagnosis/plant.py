@@ -409,7 +409,12 @@ class SEAPlant(Plant):
         return {"spring_torque": m.spring_torque(qt - q, list(effects)), "pulley_angle": qt}
 
     def signals(self, rec):
-        phi = self.motor_angle(rec)
-        q_nom, tau_nom = self.model.nominal(phi)
-        return {"input": phi, "rate": np.gradient(phi, rec.t), "load": tau_nom,
-                "deflection": self.model.actuator.alpha * phi - q_nom}
+        """φ, its rate, the nominal load and deflection (memoized per recording: read them,
+        do not write them)."""
+        m = self._memo(rec)
+        if "signals" not in m:
+            phi = self.motor_angle(rec)
+            q_nom, tau_nom = self.model.nominal(phi)
+            m["signals"] = {"input": phi, "rate": np.gradient(phi, rec.t), "load": tau_nom,
+                            "deflection": self.model.actuator.alpha * phi - q_nom}
+        return m["signals"]

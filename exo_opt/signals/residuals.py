@@ -155,9 +155,12 @@ def cross_correlation_lag(u: np.ndarray, y: np.ndarray, dt: float, max_lag_s: fl
     y = y - y.mean()
     n = len(u)
     m = int(round(max_lag_s / dt))
-    full = signal.correlate(y, u, mode="full", method="fft")
-    mid = n - 1
-    seg = full[mid - m: mid + m + 1]
+    if 0 <= m < n and 2 * m + 1 <= 512:  # a few lags: 2m + 1 direct sums, cheaper than the full FFT
+        seg = np.correlate(np.concatenate([np.zeros(m), y, np.zeros(m)]), u, mode="valid")
+    else:
+        full = signal.correlate(y, u, mode="full", method="fft")
+        mid = n - 1
+        seg = full[mid - m: mid + m + 1]
     norm = np.sqrt(float(u @ u) * float(y @ y)) or 1.0
     seg = seg / norm
     lags = np.arange(-m, m + 1) * dt
@@ -177,15 +180,14 @@ def binned_mean(x: np.ndarray, r: np.ndarray, bins: int = 20) -> tuple[np.ndarra
     r = np.asarray(r, dtype=float)
     edges = np.quantile(x, np.linspace(0, 1, bins + 1))
     idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
-    centres, means, ses = [], [], []
-    for b in range(bins):
-        sel = idx == b
-        if sel.sum() < 2:
-            continue
-        centres.append(float(np.mean(x[sel])))
-        means.append(float(np.mean(r[sel])))
-        ses.append(float(np.std(r[sel], ddof=1) / np.sqrt(sel.sum())))
-    return np.array(centres), np.array(means), np.array(ses)
+    count = np.bincount(idx, minlength=bins)
+    keep = count >= 2  # bins of fewer than 2 samples are left out
+    n = np.maximum(count, 1)
+    centres = np.bincount(idx, x, minlength=bins) / n
+    means = np.bincount(idx, r, minlength=bins) / n
+    var = np.bincount(idx, (r - means[idx]) ** 2, minlength=bins) / np.maximum(count - 1, 1)
+    ses = np.sqrt(var) / np.sqrt(n)
+    return centres[keep], means[keep], ses[keep]
 
 
 def split_by_sign(v: np.ndarray, r: np.ndarray, deadband: float = 0.0) -> tuple[float, float, float]:
