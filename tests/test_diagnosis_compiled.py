@@ -114,5 +114,21 @@ def test_a_problem_file_with_a_bad_compile_setting_is_a_one_line_error(tmp_path,
                    % (PROBLEMS.parent / "urdf" / "sea_testbed.urdf"))
     assert main(["diagnose", str(bad), "--data", "x.csv", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "compile must be true or false, got 'yes'" in err
+    assert err.count("\n") == 0 and "'compile' must be true or false, got 'yes'" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_switch_and_a_number_are_checked_apart_in_a_problem_file(tmp_path, capsys):
+    from exo_opt.cli import main
+
+    from conftest import PROBLEMS
+
+    bad = tmp_path / "p.toml"
+    head = 'kind = "diagnosis"\nmodel = "%s"\n[settings]\n' % (PROBLEMS.parent / "urdf" / "sea_testbed.urdf")
+    bad.write_text(head + "fit_samples = true\n")
+    assert main(["diagnose", str(bad), "--data", "x.csv", "--out", str(tmp_path / "out")]) == 2
+    assert "fit_samples = True: expected an integer >= 2" in capsys.readouterr().err
+    bad.write_text(head + "compile = 1\n")
+    assert main(["diagnose", str(bad), "--data", "x.csv", "--out", str(tmp_path / "out")]) == 2
+    assert "'compile' must be true or false, got 1" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()

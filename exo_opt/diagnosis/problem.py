@@ -73,8 +73,12 @@ def settings_from_table(table: dict, where: str) -> DiagnosisSettings:
     check_keys(table, dnames | fnames, f"{where} [settings]")
     kw = {k: v for k, v in table.items() if k in dnames}
     fk = {k: v for k, v in table.items() if k in fnames}
+    switches = {f.name for f in (*fields(DiagnosisSettings), *fields(FitSettings)) if isinstance(f.default, bool)}
     for k, v in table.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+        if k in switches:
+            if not isinstance(v, bool):
+                raise ProblemError(f"{where} [settings]: '{k}' must be true or false, got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, (int, float, str)):
             raise ProblemError(f"{where} [settings]: '{k}' must be a number, got {v!r}")
     return DiagnosisSettings(fit=FitSettings(**fk), **kw)
 
