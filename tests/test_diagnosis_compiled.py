@@ -71,7 +71,8 @@ def test_the_compiled_doctor_answers_as_the_virtual_machine(plant, rec):
                  settings=dataclasses.replace(S, fit=FitSettings(fit_samples=600, compile=True))).run()
     assert b.effect_names == a.effect_names and b.verdict == a.verdict
     assert "backlash" in b.effect_names and "time_delay" in b.effect_names
-    assert sorted(map(sorted, (x.names for x in b.alternatives))) == sorted(map(sorted, (x.names for x in a.alternatives)))
+    alternatives = [sorted(sorted(x.names) for x in d.alternatives) for d in (a, b)]
+    assert alternatives[0] == alternatives[1]
     for k in a.final.theta:
         assert b.final.theta[k] == pytest.approx(a.final.theta[k], rel=1e-6), k
     assert b.final.chi2 == pytest.approx(a.final.chi2, rel=1e-8)

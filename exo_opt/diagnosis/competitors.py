@@ -61,8 +61,8 @@ class Alternative:
 
     fit: the exact full-rate fit; delta_loglik: n_eff log(χ²/χ²_B) against the accepted set;
     separation: S against the accepted set's predictions [χ² units]; activity: S of switching
-    each effect off in this set [χ² units] (empty when the set failed another test); equal: explains the recording equally (module
-    docstring)."""
+    each effect off in this set [χ² units] (empty when the set failed another test); equal:
+    explains the recording equally (module docstring)."""
 
     fit: Fit
     delta_loglik: float

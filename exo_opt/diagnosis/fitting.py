@@ -769,9 +769,10 @@ class Fitter:
 
     def gradient(self, f: Fit) -> tuple[np.ndarray, np.ndarray]:
         """(Σ_t s_t, JᵀJ) of :meth:`scores` without the N × p contributions: with J_c = M Jw_c
-        (M the copy's interpolation, :meth:`FittingCopy.interpolation`), Σ_t s_t = Σ_c Jw_cᵀ Mᵀ r_c
-        and JᵀJ = Σ_c Jw_cᵀ MᵀM Jw_c (MᵀM tridiagonal) — the same numbers up to rounding, for the steps that
-        need only the gradient (:func:`~exo_opt.diagnosis.competitors.polish_could_matter`)."""
+        (M the copy's interpolation, :meth:`FittingCopy.interpolation`),
+        Σ_t s_t = Σ_c Jw_cᵀ Mᵀ r_c and JᵀJ = Σ_c Jw_cᵀ MᵀM Jw_c (MᵀM tridiagonal) — the same
+        numbers up to rounding, for the steps that need only the gradient
+        (:func:`~exo_opt.diagnosis.competitors.polish_could_matter`)."""
         m = self.model(f.names, self.window(f.names, f.theta))
         names = m.parameter_names()
         th = np.array([f.theta[k] for k in names])
