@@ -1,6 +1,6 @@
 """The doctor's effect models generated as C (``FitSettings.compile``): the MX template of the
 SEA chain, the ``lm`` functions compiled by the calibration engine
-(:func:`exo_opt.calibration.problem.compiled_lm`), their fallbacks and their bad input.
+(:func:`exo_opt.calibration.compiled_nlp.compiled_lm`), their fallbacks and their bad input.
 
 The reference is the same fit on CasADi's virtual machine from the expanded SX template —
 another construction of the same chain (SX expansion against MX maps and scans turned into
@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from exo_opt import effects as fx
-from exo_opt.calibration import problem as engine
+from exo_opt.calibration import compiled_nlp
+from exo_opt.model import compiled as cc
 from exo_opt.diagnosis import DiagnosisSettings, FitSettings, Workflow
 from exo_opt.diagnosis.cases import bench_excitation, hidden_case
 from exo_opt.diagnosis.fitting import Fitter
@@ -79,7 +80,7 @@ def test_the_compiled_doctor_answers_as_the_virtual_machine(plant, rec):
 
 
 def test_without_a_compiler_the_models_stay_on_the_virtual_machine(plant, rec, monkeypatch):
-    monkeypatch.setattr(engine, "lm_compilable", lambda: False)
+    monkeypatch.setattr(cc, "_compiler", lambda cc_env, path: None)  # no C compiler on the machine
     f = _fitter(plant, rec, True)
     fit = f.fit(["backlash"], {})
     assert f.model(["backlash"]).symbol == "SX" and not f.problem(["backlash"]).compiled
@@ -91,7 +92,7 @@ def test_a_failed_compilation_warns_and_fits_on_the_virtual_machine(plant, rec, 
     def broken(rj, gn, on_build=None):
         raise CompilationError(["cc"], "simulated compiler failure")
 
-    monkeypatch.setattr(engine, "compiled_lm", broken)
+    monkeypatch.setattr(compiled_nlp, "compiled_lm", broken)
     f, ref = _fitter(plant, rec, True), _fitter(plant, rec, False)
     with pytest.warns(UserWarning, match="stay on CasADi's virtual machine"):
         fit = f.fit(["backlash"], {})
@@ -133,3 +134,19 @@ def test_a_switch_and_a_number_are_checked_apart_in_a_problem_file(tmp_path, cap
     assert main(["diagnose", str(bad), "--data", "x.csv", "--out", str(tmp_path / "out")]) == 2
     assert "'compile' must be true or false, got 1" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_diagnosis_counts_its_exact_simulations(plant, rec):
+    # every exact full-rate simulation the workflow runs goes through the fitter's memo: the
+    # count in timings equals the plant's own calls (a memoized one is not counted)
+    own = dataclasses.replace(plant)
+    calls = []
+    original = own.simulate
+
+    def counted(*a, **k):
+        calls.append(1)
+        return original(*a, **k)
+
+    own.simulate = counted
+    d = Workflow(own, rec, settings=DiagnosisSettings(fit=FitSettings(fit_samples=600))).run()
+    assert d.timings["simulations"] == len(calls) > 10

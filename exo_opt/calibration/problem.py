@@ -75,40 +75,6 @@ class InputSignal:
             raise ProblemError(f"input '{self.name}': sigma must be >= 0, got {self.sigma}")
 
 
-def lm_compilable() -> bool:
-    """Whether the ``lm`` functions of an MX model can be generated as C here (a C compiler)."""
-    from exo_opt.model.compiled import find_compiler
-
-    return find_compiler() is not None
-
-
-def compiled_lm(rj: ca.Function, gn: ca.Function, on_build=None) -> tuple[ca.Function, ca.Function]:
-    """The ``lm`` method's residual-and-Jacobian and Gauss–Newton-terms functions generated as
-    one C library, compiled once (cached by the hash of its source under ``$EXO_OPT_CACHE``,
-    :func:`~exo_opt.model.compiled.cached_library`; ``on_build()`` is called when it is not
-    there yet) and loaded as ``casadi.external`` functions: the same numbers as the CasADi
-    virtual machine's to rounding, 2–5× faster on the diagnosis's effect models. Raises
-    CompilationError if the compiler fails."""
-    import hashlib
-    import os
-    import tempfile
-    from pathlib import Path
-
-    from exo_opt.model.compiled import cached_library
-
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator("calib_lm.c", {"with_header": False})
-        cg.add(rj)
-        cg.add(gn)
-        cg.generate(tmp + os.sep)
-        src = Path(tmp) / "calib_lm.c"
-        tag = "lm_" + hashlib.sha256(src.read_bytes()).hexdigest()[:16]
-        named = Path(tmp) / f"{tag}.c"
-        src.rename(named)
-        lib = cached_library(tag, [named], ["-O2"], on_build) / f"lib{tag}.so"
-    return ca.external(rj.name(), str(lib)), ca.external(gn.name(), str(lib))
-
-
 @dataclass
 class SolverSettings:
     """IPOPT settings.
@@ -119,7 +85,7 @@ class SolverSettings:
     compile: for pointwise models without latent variables, evaluate the cost, gradient and
     exact Hessian through compiled per-sample C (:mod:`.compiled_nlp`; same numbers, faster);
     with method "lm" and an MX model, generate its residual, Jacobian and Gauss–Newton terms
-    as C (:func:`compiled_lm`);
+    as C (:func:`.compiled_nlp.compiled_lm`);
     separable: with ``compile``, eliminate the parameters the residual is affine in (offsets,
     initial cable lengths) by variable projection, solving IPOPT over the others only (same
     minimizer; see :func:`.compiled_nlp.build`);
@@ -348,11 +314,9 @@ class CalibrationProblem:
             xm, dm = ca.MX.sym("x", p.n_free), [ca.MX.sym(f"d{k}", d.numel()) for k, d in enumerate(data)]
             rm, Jm = rj(xm, *dm)
             gn = ca.Function("calib_lm_gn", [xm, *dm], [0.5 * ca.dot(rm, rm), ca.mtimes(Jm.T, rm), ca.mtimes(Jm.T, Jm)])
-            if self.settings.compile and m.symbol == "MX" and lm_compilable():
-                # an MX graph keeps its maps and scans as loops: its C stays small (an expanded SX
-                # series would be one statement per operation, minutes of compiler time)
+            if self.settings.compile and compiled_nlp.lm_eligible(m):
                 try:
-                    rj, gn = compiled_lm(rj, gn, on_build=lambda: setattr(self, "compiled_now", True))
+                    rj, gn = compiled_nlp.compiled_lm(rj, gn, on_build=lambda: setattr(self, "compiled_now", True))
                     self.compiled = True
                 except CompilationError as err:  # a compiler or cache failure: the same numbers, slower
                     warnings.warn(f"{self.name}: the lm functions stay on CasADi's virtual machine ({err})")

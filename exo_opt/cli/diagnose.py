@@ -25,8 +25,10 @@ def run(args) -> int:
     result.write(Path(args.out))
     print(result.summary())
     t = result.diagnosis.timings
-    stages = ", ".join(f"{k} {v:.2f}" for k, v in t.items() if k not in ("setup_s", "ipopt_s", "solves", "models_set_up"))
+    counts = ("setup_s", "ipopt_s", "solves", "models_set_up", "simulations")
+    stages = ", ".join(f"{k} {v:.2f}" for k, v in t.items() if k not in counts)
     print(f"time per stage [s]: {stages}; {t['solves']} solves {t['ipopt_s']:.2f} s, "
+          f"{t.get('simulations', 0)} exact simulations, "
           f"model set-up {t['setup_s']:.2f} s ({t.get('models_set_up', 0)} effect models built)")
     print(f"wrote {Path(args.out) / 'diagnosis.json'}")
     return 0

@@ -294,7 +294,7 @@ class FitSettings:
     max_iter applies to either; compile: with ``lm`` and a plant with a smooth template, the
     effect models' residual, Jacobian and Gauss–Newton terms are generated as C and compiled
     (1–2 s per effect set and fitting-copy shape the first time, then cached on disk under
-    ``$EXO_OPT_CACHE`` for every later process; 2–5× faster evaluations; the same numbers to
+    ``$EXO_OPT_CACHE`` for every later process; solves 1.1–2.8× faster on the SEA bench; the same numbers to
     rounding): worth it for many recordings of one protocol. Without a C compiler it is off."""
 
     fit_samples: int = 1000
@@ -410,6 +410,7 @@ class Fitter:
         self._windowed: dict[tuple, tuple] = {}               # effect set -> (effects, fitted in windows?)
         self.n_solves, self.solve_time, self.setup_time = 0, 0.0, 0.0
         self.n_setups = 0                                      # engine problems this fitter set up
+        self.n_simulations = 0                                 # exact full-rate simulations run
 
     def with_sigma(self, sigma: dict[str, float]) -> "Fitter":
         """The same fitting copies and smooth chains with other noise floors (engine problems,
@@ -441,7 +442,7 @@ class Fitter:
         other.rec = rec
         other._copies, other._copy_of, other._sims = {}, {}, {}
         other.n_solves, other.solve_time, other.setup_time = 0, 0.0, 0.0
-        other.n_setups = 0
+        other.n_setups = other.n_simulations = 0
         return other
 
     def _decimation(self) -> int:
@@ -525,9 +526,9 @@ class Fitter:
 
     def _compiled(self) -> bool:
         """Whether the effect models are generated as C (``FitSettings.compile``, ``lm``, a C compiler)."""
-        from exo_opt.calibration.problem import lm_compilable
+        from exo_opt.model.compiled import find_compiler
 
-        return bool(self.settings.compile and self.settings.solver == "lm" and lm_compilable())
+        return bool(self.settings.compile and self.settings.solver == "lm" and find_compiler())
 
     # ------------------------------------------------------------ per effect set
     def _check(self, names) -> tuple:
@@ -852,6 +853,7 @@ class Fitter:
             if len(self._sims) >= 24:
                 self._sims.pop(next(iter(self._sims)))
             self._sims[key] = self.plant.simulate(self.rec, effects, nominal=nominal)
+            self.n_simulations += 1
         return self._sims[key]
 
     def evaluate(self, names, theta: dict[str, float]) -> Fit:

@@ -85,7 +85,7 @@ def units(d: Diagnosis) -> dict[str, str]:
     for k in d.final.theta:
         if "." not in k or k.split(".", 1)[0] not in fx.available():
             out[f"nominal_parameters.{k}"] = unit_label(nominal_units.get(k, ""))
-    out.update({f"timings_s.{k}": "s" for k in d.timings if k not in ("solves", "models_set_up")})
+    out.update({f"timings_s.{k}": "s" for k in d.timings if k not in ("solves", "models_set_up", "simulations")})
     return out
 
 

@@ -474,7 +474,8 @@ class Workflow:
         stage.close()
         timings = dict(stage.t)
         timings.update({"setup_s": self.fitter.setup_time, "ipopt_s": self.fitter.solve_time,
-                        "solves": self.fitter.n_solves, "models_set_up": self.fitter.n_setups})
+                        "solves": self.fitter.n_solves, "models_set_up": self.fitter.n_setups,
+                        "simulations": self.fitter.n_simulations})
         return Diagnosis(self.plant, self.rec, self.sigma, sig_hp, nominal, current, evidence, verdict, ambiguous,
                          untested, scores_out, history, location, facts, timings, ctx0, ctx1, self.fitter.decimate,
                          alternatives, explanation, proposal)
