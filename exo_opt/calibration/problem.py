@@ -487,7 +487,7 @@ class CalibrationProblem:
         cols = (tuple(s.column for s in self.inputs), tuple(c.column for c in self.fit_channels))
 
         def dm(store, name, key, arr):
-            if (name, key) not in store:  # from a list: CasADi converts one a third faster than an array
+            if (name, key) not in store:  # from a list: CasADi converts it 20–40 % faster than an array
                 store[(name, key)] = ca.DM(arr.ravel(order="F").tolist())
             return store[(name, key)]
 
