@@ -293,7 +293,7 @@ class FitSettings:
     "ipopt" (the NLP, with ``tol``; set-up ≈ 1 s for a 2000-row series with a delay);
     max_iter applies to either; compile: with ``lm`` and a plant with a smooth template, the
     effect models' residual, Jacobian and Gauss–Newton terms are generated as C and compiled
-    (1–2 s per effect set and fitting-copy shape the first time, then cached on disk under
+    (about 1.5 s per effect set and fitting-copy shape the first time, then cached on disk under
     ``$EXO_OPT_CACHE`` for every later process; solves 1.1–2.8× faster on the SEA bench; the same numbers to
     rounding): worth it for many recordings of one protocol. Without a C compiler it is off."""
 
